@@ -27,9 +27,8 @@ fn hovering_ticks_and_telemetry_do_not_allocate() {
     });
     let mut step = |v: &mut Vehicle, out: &mut Outbox| {
         v.tick();
-        while v.pop_text().is_some() {}
-        let _ = v.take_heartbeat_due();
-        let changed = mission.collect(v);
+        let events = v.take_events();
+        let changed = mission.collect(v, events.mission());
         for l in links.iter_mut() {
             if changed {
                 mission.send(l, out);

@@ -9,6 +9,13 @@ use nalgebra::Vector3;
 
 use super::mode::FlightMode;
 
+/// Commanded targets (takeoff, reposition, offboard positions) more than this far above home
+/// are denied (m): far above any test flight, and above it the paper's low-altitude turbulence
+/// model (Eq. 20-22, valid below 1000 ft) would long have stopped applying.
+pub const MAX_HEIGHT_ABOVE_HOME_M: f64 = 500.0;
+/// Commanded targets farther than this from home horizontally are denied (m).
+pub const MAX_RANGE_M: f64 = 100_000.0;
+
 /// FAILURE_UNIT_SYSTEM_MOTOR.
 pub const FAILURE_UNIT_MOTOR: u16 = 101;
 /// FAILURE_TYPE_OK.

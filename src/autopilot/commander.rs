@@ -1,5 +1,11 @@
-//! The autopilot state machine: arming, PX4 flight modes, takeoff spool-up, landing detection,
-//! Return, offboard, failure injection; it yields what drives the rotors each tick.
+//! The autopilot: arming, PX4 flight modes, the takeoff spool-up, Return, failure injection; it
+//! yields what drives the rotors each tick.
+//!
+//! Owns the state every mode shares (arming, the flight phase ground / spool-up / airborne,
+//! the reference generator, speed overrides, home, the loaded mission) and orchestrates the
+//! parts with their own modules: the active mode and its data ([`super::mode_state`]), the land
+//! detector ([`super::land_detector`]), the offboard setpoint stream ([`super::offboard`]) and the
+//! event outbox ([`super::events`]). Every mode change goes through [`Autopilot::change_mode`].
 //!
 //! Pure: time, the measured vehicle state and the parameters are passed in; it never sees
 //! sockets, tokio, the wall clock or the simulation itself. Paper frame (NWU) inside; MAVLink
@@ -9,9 +15,13 @@ use nalgebra::Vector3;
 
 use super::command::{
     AltitudeRef, CommandOutcome, FAILURE_TYPE_OFF, FAILURE_TYPE_OK, FAILURE_UNIT_MOTOR,
-    GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind, VehicleCommand,
+    GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, SpeedKind, VehicleCommand,
 };
+use super::events::{AutopilotEvent, EventQueue, Severity};
+use super::land_detector::{LandDetector, LandInput, LandStage};
 use super::mode::{FlightMode, LandedState};
+use super::mode_state::{ActiveMode, Entry, ModeState, ReturnPhase};
+use super::offboard::OffboardStream;
 use super::params::{Param, ParamTable};
 use crate::autopilot::mission_exec::{
     EndAction, ExecConfig, ExecEvent, MissionExecutor, MissionRunState, MissionSetpoint,
@@ -22,26 +32,8 @@ use crate::control::reference::{ReferenceGenerator, ReferenceLimits};
 use crate::frames::{self, Geodetic};
 use crate::plan::MissionItem;
 
-/// MAV_SEVERITY values used in STATUSTEXT.
-pub mod severity {
-    /// MAV_SEVERITY_CRITICAL.
-    pub const CRITICAL: u8 = 2;
-    /// MAV_SEVERITY_WARNING.
-    pub const WARNING: u8 = 4;
-    /// MAV_SEVERITY_NOTICE.
-    pub const NOTICE: u8 = 5;
-    /// MAV_SEVERITY_INFO.
-    pub const INFO: u8 = 6;
-}
-
-/// Landed if on the ground and slow for this long (s).
-const LAND_DETECT_S: f64 = 0.3;
-/// Height below which the vehicle counts as touching down when the ground model is silent (m).
-const TOUCHDOWN_HEIGHT_M: f64 = 0.03;
 /// Below this height a landing descends at MPC_LAND_SPEED (m), PX4's MPC_LAND_ALT2-like.
 const LAND_SLOW_HEIGHT_M: f64 = 5.0;
-/// Offboard takes off from the ground only for a setpoint at least this high (m).
-const OFFBOARD_TAKEOFF_MIN_M: f64 = 0.5;
 /// The open-loop spool-up ramps thrust up to this fraction of hover thrust while waiting for
 /// lift-off, and engages the controller at lift-off, or after this many spool-up times.
 const LIFTOFF_THRUST_FRAC: f64 = 1.2;
@@ -49,19 +41,9 @@ const LIFTOFF_TIMEOUT_FRAC: f64 = 1.5;
 /// Height at which the vehicle counts as lifted off (m): far enough that the engagement
 /// transient does not set it back down.
 const LIFTOFF_CLEARANCE_M: f64 = 0.05;
-/// Commanded targets (takeoff, reposition) more than this far above home are denied (m): far above
-/// any test flight, and above it the paper's low-altitude turbulence model (Eq. 20-22, valid
-/// below 1000 ft) would long have stopped applying.
-const MAX_HEIGHT_ABOVE_HOME_M: f64 = 500.0;
-/// Commanded targets farther than this from home horizontally are denied (m).
-const MAX_RANGE_M: f64 = 100_000.0;
-/// An offboard setpoint stream that keeps being refused gets one STATUSTEXT per this long (us).
-const OFFBOARD_REFUSAL_TEXT_US: u64 = 1_000_000;
 /// A takeoff is complete when the vehicle (not only its reference) is this close to the takeoff
 /// height (m).
 const TAKEOFF_DONE_TOLERANCE_M: f64 = 1.0;
-/// Capacity of the STATUSTEXT queue (older texts are dropped).
-const TEXT_QUEUE: usize = 16;
 
 /// The measured vehicle, as the autopilot sees it (paper frame, home at the origin).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -80,6 +62,8 @@ pub struct VehicleView {
     pub crashed: bool,
     /// Thrust that balances the weight, m g (N).
     pub hover_thrust_n: f64,
+    /// Collective thrust U1 commanded at the last step (N; the land detector's "low thrust").
+    pub thrust_n: f64,
 }
 
 /// How to drive the rotors this tick (mirrors `sim::Drive`).
@@ -93,62 +77,38 @@ pub enum DriveRequest {
     Closed(Reference),
 }
 
+/// The flight phase, shared by every mode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
-    Ground,
+    /// Rotors idle on the ground, since `since_us` (armed, disarmed or landed then); `landed`
+    /// when a landing brought it there (auto-disarm after COM_DISARM_LAND rather than
+    /// COM_DISARM_PRFLT).
+    Ground { since_us: u64, landed: bool },
+    /// Open-loop thrust ramp before lift-off.
     Spool { start_us: u64 },
+    /// Flying under closed-loop control.
     Airborne,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum RtlPhase {
-    Climb,
-    Cruise,
-    Descend,
-}
-
-/// An offboard setpoint resolved to the paper frame at receipt.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct OffboardTarget {
-    received_us: u64,
-    pos_m: Option<Vector3<f64>>,
-    vel_mps: Option<Vector3<f64>>,
-    yaw_rad: Option<f64>,
-    yaw_rate_radps: Option<f64>,
 }
 
 /// The autopilot. See the module docs.
 #[derive(Debug, Clone)]
 pub struct Autopilot {
     home: Geodetic,
-    mode: FlightMode,
+    mode: ActiveMode,
     armed: bool,
     phase: Phase,
     refgen: ReferenceGenerator,
-    takeoff_height_m: f64,
-    rtl_phase: RtlPhase,
-    offboard: Option<OffboardTarget>,
     speed_xy_override_mps: Option<f64>,
     climb_override_mps: Option<f64>,
     descent_override_mps: Option<f64>,
-    /// When the vehicle was last armed on the ground or landed (for auto-disarm).
-    ground_since_us: u64,
-    landed_detect_since_us: Option<u64>,
-    just_landed: bool,
-    motor_failed: [bool; 4],
-    rotor_changed: bool,
-    crashed: bool,
-    now_us: u64,
-    last_view: VehicleView,
-    entry_pending: bool,
+    land_detector: LandDetector,
+    offboard: OffboardStream,
     mission: MissionExecutor,
-    mission_sp: Option<MissionSetpoint>,
-    mission_events: Vec<ExecEvent>,
-    texts: [(u8, &'static str); TEXT_QUEUE],
-    text_len: usize,
-    heartbeat_due: bool,
-    /// No offboard refusal STATUSTEXT before this time (us).
-    offboard_refusal_quiet_until_us: u64,
+    motor_failed: [bool; 4],
+    crashed: bool,
+    /// The last vehicle seen (by a step or a command); its time is "now".
+    view: VehicleView,
+    events: EventQueue,
 }
 
 impl Autopilot {
@@ -156,32 +116,23 @@ impl Autopilot {
     pub fn new(home: Geodetic) -> Self {
         Autopilot {
             home,
-            mode: FlightMode::Hold,
+            mode: ActiveMode::new(ModeState::Hold),
             armed: false,
-            phase: Phase::Ground,
+            phase: Phase::Ground {
+                since_us: 0,
+                landed: false,
+            },
             refgen: ReferenceGenerator::new(Vector3::zeros(), 0.0, ReferenceLimits::default()),
-            takeoff_height_m: 2.5,
-            rtl_phase: RtlPhase::Climb,
-            offboard: None,
             speed_xy_override_mps: None,
             climb_override_mps: None,
             descent_override_mps: None,
-            ground_since_us: 0,
-            landed_detect_since_us: None,
-            just_landed: false,
-            motor_failed: [false; 4],
-            rotor_changed: false,
-            crashed: false,
-            now_us: 0,
-            last_view: VehicleView::default(),
-            entry_pending: false,
+            land_detector: LandDetector::new(),
+            offboard: OffboardStream::new(),
             mission: MissionExecutor::new(ExecConfig::default(), home),
-            mission_sp: None,
-            mission_events: Vec::with_capacity(16),
-            texts: [(0, ""); TEXT_QUEUE],
-            text_len: 0,
-            heartbeat_due: false,
-            offboard_refusal_quiet_until_us: 0,
+            motor_failed: [false; 4],
+            crashed: false,
+            view: VehicleView::default(),
+            events: EventQueue::new(),
         }
     }
 
@@ -192,7 +143,12 @@ impl Autopilot {
 
     /// Current flight mode.
     pub fn mode(&self) -> FlightMode {
-        self.mode
+        self.mode.mode()
+    }
+
+    /// Current flight mode with its data.
+    pub fn mode_state(&self) -> &ModeState {
+        self.mode.state()
     }
 
     /// Armed.
@@ -213,37 +169,24 @@ impl Autopilot {
     /// EXTENDED_SYS_STATE landed state.
     pub fn landed_state(&self) -> LandedState {
         match self.phase {
-            Phase::Ground => LandedState::OnGround,
+            Phase::Ground { .. } => LandedState::OnGround,
             Phase::Spool { .. } => LandedState::Takeoff,
-            Phase::Airborne => match self.mode {
-                FlightMode::Takeoff => LandedState::Takeoff,
-                FlightMode::Land => LandedState::Landing,
-                FlightMode::Return if self.rtl_phase == RtlPhase::Descend => LandedState::Landing,
-                FlightMode::Mission
-                    if self
-                        .mission_sp
-                        .is_some_and(|sp| sp.kind == SetpointKind::Land) =>
-                {
-                    LandedState::Landing
-                }
+            Phase::Airborne => match self.mode.state() {
+                ModeState::Takeoff(_) => LandedState::Takeoff,
+                s if s.landing() => LandedState::Landing,
                 _ => LandedState::InAir,
             },
         }
     }
 
+    /// How far the land detector has got (for tests and diagnostics).
+    pub fn land_stage(&self) -> LandStage {
+        self.land_detector.stage()
+    }
+
     /// Rotors marked failed by MAV_CMD_INJECT_FAILURE (index 0 = rotor 1).
     pub fn motor_failed(&self) -> [bool; 4] {
         self.motor_failed
-    }
-
-    /// True once after a failure injection changed a rotor.
-    pub fn take_rotor_changed(&mut self) -> bool {
-        std::mem::take(&mut self.rotor_changed)
-    }
-
-    /// True once after arm state or mode changed (send a HEARTBEAT now).
-    pub fn take_heartbeat_due(&mut self) -> bool {
-        std::mem::take(&mut self.heartbeat_due)
     }
 
     /// The reference generator's current output (for telemetry).
@@ -256,43 +199,50 @@ impl Autopilot {
         self.refgen.position_target()
     }
 
-    /// Pop the oldest pending STATUSTEXT `(severity, text)`.
-    pub fn pop_text(&mut self) -> Option<(u8, &'static str)> {
-        if self.text_len == 0 {
-            return None;
-        }
-        let first = self.texts[0];
-        self.texts.copy_within(1..self.text_len, 0);
-        self.text_len -= 1;
-        Some(first)
+    /// The oldest event not yet taken (texts, mode and arm changes, landing, mission progress,
+    /// rotor changes). The runner's vehicle drains these after every step and command.
+    pub fn pop_event(&mut self) -> Option<AutopilotEvent> {
+        self.events.pop()
     }
 
-    fn text(&mut self, severity: u8, text: &'static str) {
-        if self.text_len == TEXT_QUEUE {
-            self.texts.copy_within(1..TEXT_QUEUE, 0);
-            self.text_len -= 1;
-        }
-        self.texts[self.text_len] = (severity, text);
-        self.text_len += 1;
+    fn now_us(&self) -> u64 {
+        self.view.time_us
     }
 
-    fn set_mode_internal(&mut self, mode: FlightMode) {
-        if self.mode == FlightMode::Mission && mode != FlightMode::Mission {
+    fn say(&mut self, severity: Severity, text: &'static str) {
+        self.events.push(AutopilotEvent::Text { severity, text });
+    }
+
+    /// The one mode-change path. Enters `to` (the old mode's data is dropped), queues the
+    /// heartbeat change when the PX4 mode differs ([`ActiveMode::change`]: nothing else can
+    /// assign the mode), pauses a mission being left, and says `announce` (the autopilot's own
+    /// decisions: takeoff done, stream lost, mission replaced; a commanded change is silent, as
+    /// on PX4).
+    fn change_mode(
+        &mut self,
+        to: ModeState,
+        entry: Entry,
+        announce: Option<(Severity, &'static str)>,
+    ) {
+        let t = self.mode.change(to, entry, &mut self.events);
+        if t.from.mode() == FlightMode::Mission && to.mode() != FlightMode::Mission {
             self.mission.pause();
-            self.mission_sp = None;
         }
-        if mode != self.mode {
-            self.mode = mode;
-            self.heartbeat_due = true;
+        if let Some((severity, text)) = announce {
+            self.say(severity, text);
         }
-        self.entry_pending = true;
     }
 
     fn set_armed(&mut self, armed: bool) {
         if armed != self.armed {
             self.armed = armed;
-            self.heartbeat_due = true;
-            self.ground_since_us = self.now_us;
+            self.events.push(AutopilotEvent::ArmedChanged { armed });
+            if let Phase::Ground { .. } = self.phase {
+                self.phase = Phase::Ground {
+                    since_us: self.now_us(),
+                    landed: false,
+                };
+            }
         }
     }
 
@@ -303,8 +253,7 @@ impl Autopilot {
         view: &VehicleView,
         params: &ParamTable,
     ) -> CommandOutcome {
-        self.now_us = view.time_us;
-        self.last_view = *view;
+        self.view = *view;
         match cmd {
             VehicleCommand::ArmDisarm { arm, force } => self.arm_disarm(arm, force),
             VehicleCommand::Takeoff { alt_m, yaw_ned_rad } => {
@@ -314,7 +263,7 @@ impl Autopilot {
                 if let Some(y) = yaw_ned_rad {
                     self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
                 }
-                self.set_mode_internal(FlightMode::Land);
+                self.change_mode(ModeState::Land, Entry::Fresh, None);
                 CommandOutcome::ACCEPTED
             }
             VehicleCommand::ReturnToLaunch => self.request_mode(FlightMode::Return, params),
@@ -336,18 +285,23 @@ impl Autopilot {
                 failure_type,
                 instance,
             } => self.inject_failure(unit, failure_type, instance, params),
-            VehicleCommand::Offboard(sp) => match self.offboard_setpoint(sp) {
-                Ok(()) => CommandOutcome::ACCEPTED,
-                Err(reason) => {
-                    // Setpoints stream at 10-50 Hz: say why once a second, not at every one.
-                    if self.now_us >= self.offboard_refusal_quiet_until_us {
-                        self.text(severity::WARNING, reason);
-                        self.offboard_refusal_quiet_until_us =
-                            self.now_us + OFFBOARD_REFUSAL_TEXT_US;
+            VehicleCommand::Offboard(sp) => {
+                let now = self.now_us();
+                match self.offboard.receive(&sp, &self.view, &self.home, now) {
+                    Ok(target) => {
+                        if self.mode() == FlightMode::Offboard && self.airborne() {
+                            target.apply(&mut self.refgen);
+                        }
+                        CommandOutcome::ACCEPTED
                     }
-                    CommandOutcome::denied(reason)
+                    Err(refusal) => {
+                        if refusal.announce {
+                            self.say(Severity::Warning, refusal.reason);
+                        }
+                        CommandOutcome::denied(refusal.reason)
+                    }
                 }
-            },
+            }
             VehicleCommand::MissionStart { first_item } => {
                 if let Some(first) = first_item
                     && !self.mission.start_at(first, &self.mission_snapshot())
@@ -361,9 +315,9 @@ impl Autopilot {
 
     fn mission_snapshot(&self) -> VehicleSnapshot {
         VehicleSnapshot {
-            pos_ned_m: frames::nwu_to_ned(self.last_view.pos_m),
-            yaw_ned_rad: frames::yaw_paper_to_ned(self.last_view.yaw_rad),
-            landed: self.phase != Phase::Airborne,
+            pos_ned_m: frames::nwu_to_ned(self.view.pos_m),
+            yaw_ned_rad: frames::yaw_paper_to_ned(self.view.yaw_rad),
+            landed: !self.airborne(),
         }
     }
 
@@ -379,17 +333,22 @@ impl Autopilot {
         };
         self.mission = MissionExecutor::new(config, self.home);
         self.mission.load(items);
-        self.mission_sp = None;
-        if self.mode == FlightMode::Mission {
-            self.text(severity::WARNING, "Mission replaced: holding");
-            self.set_mode_internal(FlightMode::Hold);
+        if let Some(m) = self.mode.mission_mut() {
+            m.setpoint = None;
+            self.change_mode(
+                ModeState::Hold,
+                Entry::Fresh,
+                Some((Severity::Warning, "Mission replaced: holding")),
+            );
         }
     }
 
     /// MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT (range-checked by the protocol).
     pub fn mission_set_current(&mut self, seq: u16, reset_jumps: bool) {
         self.mission.set_current(seq, reset_jumps);
-        self.mission_sp = None;
+        if let Some(m) = self.mode.mission_mut() {
+            m.setpoint = None;
+        }
     }
 
     /// Mission progress: current seq, run state, and whether Mission mode is active.
@@ -397,21 +356,15 @@ impl Autopilot {
         (
             self.mission.current_seq(),
             self.mission.state(),
-            self.mode == FlightMode::Mission,
+            self.mode() == FlightMode::Mission,
         )
     }
 
     /// The mission setpoint being flown (Mission mode), if any.
     pub fn mission_setpoint(&self) -> Option<MissionSetpoint> {
-        self.mission_sp
-    }
-
-    /// Pop the oldest mission event (reached, current changed, skipped, completed).
-    pub fn pop_mission_event(&mut self) -> Option<ExecEvent> {
-        if self.mission_events.is_empty() {
-            None
-        } else {
-            Some(self.mission_events.remove(0))
+        match self.mode.state() {
+            ModeState::Mission(m) => m.setpoint,
+            _ => None,
         }
     }
 
@@ -425,17 +378,17 @@ impl Autopilot {
             }
             // Return cannot start on the ground; Mission can (QGC's Start Mission sets the mode,
             // then arms).
-            if self.mode == FlightMode::Return && !force {
+            if self.mode() == FlightMode::Return && !force {
                 return CommandOutcome::denied("Arming denied: switch to Hold first");
             }
             self.set_armed(true);
-            self.text(severity::INFO, "Armed");
+            self.say(Severity::Info, "Armed");
             CommandOutcome::ACCEPTED
         } else {
             if !self.armed {
                 return CommandOutcome::ACCEPTED;
             }
-            if self.phase == Phase::Airborne && !force {
+            if self.airborne() && !force {
                 return CommandOutcome::denied("Disarming denied: in flight (use force)");
             }
             self.disarm("Disarmed");
@@ -445,9 +398,12 @@ impl Autopilot {
 
     fn disarm(&mut self, why: &'static str) {
         self.set_armed(false);
-        self.phase = Phase::Ground;
-        self.landed_detect_since_us = None;
-        self.text(severity::INFO, why);
+        self.phase = Phase::Ground {
+            since_us: self.now_us(),
+            landed: false,
+        };
+        self.land_detector.reset();
+        self.say(Severity::Info, why);
     }
 
     /// Height above home for a takeoff altitude `alt_m` (param 7). PX4 reads param 7 as AMSL; a
@@ -475,29 +431,31 @@ impl Autopilot {
         let Some(height_m) = self.takeoff_height(alt_m, params) else {
             return CommandOutcome::denied("Takeoff denied: altitude over 500 m above home");
         };
-        self.takeoff_height_m = height_m;
         if let Some(y) = yaw_ned_rad {
             self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
         }
-        self.set_mode_internal(FlightMode::Takeoff);
+        self.change_mode(ModeState::takeoff(height_m), Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
 
+    /// A mode asked for by SET_MODE / DO_SET_MODE, RTL or MISSION_START: checked, then entered
+    /// (a repeated request changes nothing, except Return, which restarts its climb).
     fn request_mode(&mut self, mode: FlightMode, params: &ParamTable) -> CommandOutcome {
-        match mode {
+        let state = match mode {
             FlightMode::Offboard => {
-                let fresh = self
+                if !self
                     .offboard
-                    .is_some_and(|o| self.offboard_fresh(o, params));
-                if !fresh {
+                    .fresh(self.now_us(), params.f(Param::ComOfLossT))
+                {
                     return CommandOutcome::denied("Offboard denied: no setpoint stream");
                 }
+                ModeState::Offboard
             }
             FlightMode::Return => {
-                if self.phase != Phase::Airborne {
+                if !self.airborne() {
                     return CommandOutcome::denied("Return denied: not flying");
                 }
-                self.rtl_phase = RtlPhase::Climb;
+                ModeState::return_to_launch()
             }
             FlightMode::Mission => {
                 if self.crashed {
@@ -506,26 +464,30 @@ impl Autopilot {
                 if !self.mission.start(&self.mission_snapshot()) {
                     return CommandOutcome::denied("Mission denied: no mission loaded");
                 }
-                self.mission_sp = None;
+                if let Some(m) = self.mode.mission_mut() {
+                    m.setpoint = None;
+                }
+                ModeState::mission()
             }
             FlightMode::Takeoff => {
                 if self.crashed {
                     return CommandOutcome::denied("Takeoff denied: vehicle crashed");
                 }
-                if self.mode != FlightMode::Takeoff {
-                    self.takeoff_height_m = params.f(Param::MisTakeoffAlt);
-                    if self.phase == Phase::Airborne {
-                        self.takeoff_height_m = self.takeoff_height_m.max(self.last_view.pos_m.z);
-                    }
+                let mut height_m = params.f(Param::MisTakeoffAlt);
+                if self.airborne() {
+                    height_m = height_m.max(self.view.pos_m.z);
                 }
+                ModeState::takeoff(height_m)
             }
-            FlightMode::Position | FlightMode::Hold | FlightMode::Land => {}
-        }
-        if mode == self.mode && mode != FlightMode::Return {
+            FlightMode::Position => ModeState::Position,
+            FlightMode::Hold => ModeState::Hold,
+            FlightMode::Land => ModeState::Land,
+        };
+        if mode == self.mode() && mode != FlightMode::Return {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
             return CommandOutcome::ACCEPTED;
         }
-        self.set_mode_internal(mode);
+        self.change_mode(state, Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
 
@@ -535,7 +497,7 @@ impl Autopilot {
         yaw_ned_rad: Option<f64>,
         target: GlobalTarget,
     ) -> CommandOutcome {
-        if self.phase != Phase::Airborne {
+        if !self.airborne() {
             return CommandOutcome::rejected("Reposition rejected: not flying");
         }
         // NaN coordinates keep the current position (where the vehicle can stop), as PX4 does;
@@ -567,10 +529,8 @@ impl Autopilot {
         {
             self.speed_xy_override_mps = Some(s);
         }
-        if self.mode != FlightMode::Hold {
-            self.mode = FlightMode::Hold;
-            self.heartbeat_due = true;
-        }
+        // Hold at the target set here (not at a braking point).
+        self.change_mode(ModeState::Hold, Entry::KeepTarget, None);
         self.refgen
             .set_position_target(Vector3::new(goal_nwu.x, goal_nwu.y, goal_nwu.z.max(0.0)));
         if let Some(y) = yaw_ned_rad {
@@ -635,9 +595,9 @@ impl Autopilot {
                 *slot = failed;
             }
         }
-        self.rotor_changed = true;
-        self.text(
-            severity::WARNING,
+        self.events.push(AutopilotEvent::RotorsChanged);
+        self.say(
+            Severity::Warning,
             if failed {
                 "Failure injected: motor off"
             } else {
@@ -647,113 +607,28 @@ impl Autopilot {
         CommandOutcome::ACCEPTED
     }
 
-    fn offboard_fresh(&self, o: OffboardTarget, params: &ParamTable) -> bool {
-        let timeout_us = (params.f(Param::ComOfLossT) * 1e6) as u64;
-        self.now_us.saturating_sub(o.received_us) <= timeout_us
-    }
-
-    /// Take an offboard setpoint; a position over the ceiling or out of range is refused (and
-    /// does not count as a fresh setpoint).
-    fn offboard_setpoint(&mut self, sp: OffboardSetpoint) -> Result<(), &'static str> {
-        let v = self.last_view;
-        let heading_ned = frames::yaw_paper_to_ned(v.yaw_rad);
-        let (s, c) = heading_ned.sin_cos();
-        let rotate = |b: Vector3<f64>| Vector3::new(c * b.x - s * b.y, s * b.x + c * b.y, b.z);
-        let cur_ned = frames::nwu_to_ned(v.pos_m);
-        let pos_ned = sp.position.map(|p| match sp.frame {
-            OffboardFrame::LocalNed => p,
-            OffboardFrame::LocalOffsetNed => cur_ned + p,
-            OffboardFrame::BodyNed => cur_ned + rotate(p),
-            OffboardFrame::Global(alt_ref) => {
-                let cur = frames::ned_to_geodetic(&self.home, cur_ned);
-                let alt = if p.z.is_finite() {
-                    match alt_ref {
-                        AltitudeRef::Amsl => p.z,
-                        AltitudeRef::Home => self.home.alt_amsl_m + p.z,
-                    }
-                } else {
-                    cur.alt_amsl_m
-                };
-                let g = Geodetic {
-                    lat_deg: if p.x.is_finite() { p.x } else { cur.lat_deg },
-                    lon_deg: if p.y.is_finite() { p.y } else { cur.lon_deg },
-                    alt_amsl_m: alt,
-                };
-                frames::geodetic_to_ned(&self.home, &g)
-            }
-        });
-        let vel_ned = sp.velocity_ned_mps.map(|vv| match sp.frame {
-            OffboardFrame::BodyNed => rotate(vv),
-            _ => vv,
-        });
-        let target = OffboardTarget {
-            received_us: self.now_us,
-            // NaN components stay NaN: the generator keeps the current component.
-            pos_m: pos_ned.map(frames::ned_to_nwu),
-            vel_mps: vel_ned.map(frames::ned_to_nwu),
-            yaw_rad: sp
-                .yaw_ned_rad
-                .filter(|y| y.is_finite())
-                .map(frames::yaw_ned_to_paper),
-            yaw_rate_radps: sp.yaw_rate_ned_radps.filter(|y| y.is_finite()).map(|r| -r),
-        };
-        // NaN components (keep the current one) compare false and pass.
-        if let Some(p) = target.pos_m {
-            if p.z > MAX_HEIGHT_ABOVE_HOME_M {
-                return Err("Offboard setpoint refused: over 500 m above home");
-            }
-            if p.x.hypot(p.y) > MAX_RANGE_M {
-                return Err("Offboard setpoint refused: over 100 km from home");
-            }
-        }
-        self.offboard = Some(target);
-        if self.mode == FlightMode::Offboard && self.phase == Phase::Airborne {
-            self.apply_offboard(target);
-        }
-        Ok(())
-    }
-
-    fn apply_offboard(&mut self, o: OffboardTarget) {
-        if let Some(p) = o.pos_m {
-            self.refgen.set_position_target(Vector3::new(
-                p.x,
-                p.y,
-                if p.z.is_finite() { p.z.max(0.0) } else { p.z },
-            ));
-        } else if let Some(v) = o.vel_mps {
-            self.refgen.set_velocity_target(v);
-        }
-        if let Some(y) = o.yaw_rad {
-            self.refgen.set_yaw_target(y);
-        } else if let Some(r) = o.yaw_rate_radps {
-            self.refgen.set_yaw_rate(r);
-        }
-    }
-
     /// Set the reference target for the current mode, on entering it in the air.
     fn enter_mode_airborne(&mut self, params: &ParamTable) {
-        match self.mode {
-            FlightMode::Position | FlightMode::Hold => self.refgen.brake(),
-            FlightMode::Mission => {}
-            FlightMode::Takeoff => {
+        match *self.mode.state() {
+            ModeState::Position | ModeState::Hold => self.refgen.brake(),
+            ModeState::Mission(_) | ModeState::Land => {}
+            ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
-                self.refgen.set_position_target(Vector3::new(
-                    here.x,
-                    here.y,
-                    self.takeoff_height_m,
-                ));
+                self.refgen
+                    .set_position_target(Vector3::new(here.x, here.y, t.height_m));
             }
-            FlightMode::Land => {}
-            FlightMode::Return => {
-                self.rtl_phase = RtlPhase::Climb;
+            ModeState::Return(_) => {
+                if let Some(r) = self.mode.return_mut() {
+                    r.phase = ReturnPhase::Climb;
+                }
                 let here = self.refgen.braking_point();
                 let z = here.z.max(params.f(Param::RtlReturnAlt));
                 self.refgen
                     .set_position_target(Vector3::new(here.x, here.y, z));
             }
-            FlightMode::Offboard => {
-                if let Some(o) = self.offboard {
-                    self.apply_offboard(o);
+            ModeState::Offboard => {
+                if let Some(o) = self.offboard.last() {
+                    o.apply(&mut self.refgen);
                 }
             }
         }
@@ -768,17 +643,17 @@ impl Autopilot {
             .min(vmax);
         let up_max = params.f(Param::MpcZVelMaxUp);
         let dn_max = params.f(Param::MpcZVelMaxDn);
-        let (vel_xy, vel_up) = match self.mode {
-            FlightMode::Offboard => (vmax, up_max),
-            FlightMode::Mission => (
-                self.mission_sp
+        let (vel_xy, vel_up) = match self.mode.state() {
+            ModeState::Offboard => (vmax, up_max),
+            ModeState::Mission(m) => (
+                m.setpoint
                     .map(|sp| sp.speed_mps)
                     .filter(|v| v.is_finite() && *v > 0.0)
                     .unwrap_or(auto_xy)
                     .min(vmax),
                 up_max,
             ),
-            FlightMode::Takeoff => (auto_xy, params.f(Param::MpcTkoSpeed).min(up_max)),
+            ModeState::Takeoff(_) => (auto_xy, params.f(Param::MpcTkoSpeed).min(up_max)),
             _ => (
                 auto_xy,
                 self.climb_override_mps.unwrap_or(up_max).min(up_max),
@@ -796,41 +671,41 @@ impl Autopilot {
         }
     }
 
+    /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
+    /// setpoint that lifts off ([`super::offboard::OffboardTarget::wants_takeoff`]).
     fn wants_takeoff(&self) -> bool {
-        match self.mode {
-            FlightMode::Takeoff => true,
-            FlightMode::Mission => self
-                .mission_sp
+        match self.mode.state() {
+            ModeState::Takeoff(_) => true,
+            ModeState::Mission(m) => m
+                .setpoint
                 .is_some_and(|sp| sp.kind == SetpointKind::Takeoff),
-            FlightMode::Offboard => self.offboard.is_some_and(|o| {
-                o.pos_m
-                    .is_some_and(|p| p.z.is_finite() && p.z > OFFBOARD_TAKEOFF_MIN_M)
-                    || (o.pos_m.is_none() && o.vel_mps.is_some_and(|v| v.z > 0.1))
-            }),
+            ModeState::Offboard => self.offboard.wants_takeoff(),
             _ => false,
         }
     }
 
     /// One tick of length `dt_s` ending at `view.time_us`: returns how to drive the rotors.
     pub fn step(&mut self, view: &VehicleView, params: &ParamTable, dt_s: f64) -> DriveRequest {
-        self.now_us = view.time_us;
-        self.last_view = *view;
+        self.view = *view;
         if view.crashed && !self.crashed {
             self.crashed = true;
-            self.text(severity::CRITICAL, "Crash detected: motors stopped");
+            self.say(Severity::Critical, "Crash detected: motors stopped");
             if self.armed {
                 self.disarm("Disarmed after crash");
             }
         }
-        if self.mode == FlightMode::Mission {
+        if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }
         self.refgen.set_limits(self.limits(params));
         match self.phase {
-            Phase::Ground => self.step_ground(view, params),
+            Phase::Ground { since_us, landed } => self.step_ground(view, params, since_us, landed),
             Phase::Spool { start_us } => {
                 if !self.armed {
-                    self.phase = Phase::Ground;
+                    self.phase = Phase::Ground {
+                        since_us: view.time_us,
+                        landed: false,
+                    };
                     return DriveRequest::Idle;
                 }
                 let spool_s = params.f(Param::ComSpoolupTime);
@@ -846,20 +721,23 @@ impl Autopilot {
                     return DriveRequest::Open([u1, 0.0, 0.0, 0.0]);
                 }
                 if !self.wants_takeoff() {
-                    self.phase = Phase::Ground;
-                    self.ground_since_us = view.time_us;
+                    self.phase = Phase::Ground {
+                        since_us: view.time_us,
+                        landed: false,
+                    };
                     return DriveRequest::Idle;
                 }
                 // Engage: the reference starts where the vehicle is, at rest.
                 self.phase = Phase::Airborne;
                 self.refgen.reset(view.pos_m, view.yaw_rad);
                 self.refgen.set_limits(self.limits(params));
-                self.entry_pending = true;
+                self.mode.reenter();
+                self.land_detector.reset();
                 if lifted {
-                    self.text(severity::INFO, "Takeoff: controller engaged");
+                    self.say(Severity::Info, "Takeoff: controller engaged");
                 } else {
-                    self.text(
-                        severity::WARNING,
+                    self.say(
+                        Severity::Warning,
                         "Takeoff: no lift-off in the spool-up, controller engaged on the ground",
                     );
                 }
@@ -867,7 +745,10 @@ impl Autopilot {
             }
             Phase::Airborne => {
                 if !self.armed {
-                    self.phase = Phase::Ground;
+                    self.phase = Phase::Ground {
+                        since_us: view.time_us,
+                        landed: false,
+                    };
                     return DriveRequest::Idle;
                 }
                 self.step_airborne(view, params, dt_s)
@@ -875,23 +756,30 @@ impl Autopilot {
         }
     }
 
-    fn step_ground(&mut self, view: &VehicleView, params: &ParamTable) -> DriveRequest {
-        self.entry_pending = false;
+    fn step_ground(
+        &mut self,
+        view: &VehicleView,
+        params: &ParamTable,
+        since_us: u64,
+        landed: bool,
+    ) -> DriveRequest {
+        self.mode.clear_entry();
         if !self.armed {
-            self.just_landed = false;
+            self.phase = Phase::Ground {
+                since_us,
+                landed: false,
+            };
             return DriveRequest::Idle;
         }
         if self.wants_takeoff() && !self.crashed {
             self.phase = Phase::Spool {
                 start_us: view.time_us,
             };
-            self.just_landed = false;
             return DriveRequest::Open([0.0; 4]);
         }
-        let since_s = view.time_us.saturating_sub(self.ground_since_us) as f64 * 1e-6;
-        if self.just_landed {
+        let since_s = view.time_us.saturating_sub(since_us) as f64 * 1e-6;
+        if landed {
             if since_s >= params.f(Param::ComDisarmLand) {
-                self.just_landed = false;
                 self.disarm("Landed: disarmed");
             }
         } else {
@@ -909,63 +797,77 @@ impl Autopilot {
         params: &ParamTable,
         dt_s: f64,
     ) -> DriveRequest {
-        if std::mem::take(&mut self.entry_pending) {
+        if self.mode.take_entry() {
             self.enter_mode_airborne(params);
         }
-        match self.mode {
-            FlightMode::Takeoff => {
+        match *self.mode.state() {
+            ModeState::Takeoff(_) => {
                 if self.refgen.settled() {
                     // The reference is there; say what the vehicle did.
                     let short_m = self.refgen.current().pos_m.z - view.pos_m.z;
                     if short_m.abs() <= TAKEOFF_DONE_TOLERANCE_M {
-                        self.mode = FlightMode::Hold;
-                        self.text(severity::INFO, "Takeoff complete: holding");
+                        self.change_mode(
+                            ModeState::Hold,
+                            Entry::KeepTarget,
+                            Some((Severity::Info, "Takeoff complete: holding")),
+                        );
                     } else if view.on_ground || view.pos_m.z < LIFTOFF_CLEARANCE_M {
-                        self.set_mode_internal(FlightMode::Land);
-                        self.text(
-                            severity::WARNING,
-                            "Takeoff failed: the vehicle did not lift off (a rotor failed?); landing",
+                        self.change_mode(
+                            ModeState::Land,
+                            Entry::Fresh,
+                            Some((
+                                Severity::Warning,
+                                "Takeoff failed: the vehicle did not lift off (a rotor failed?); landing",
+                            )),
                         );
                     } else {
-                        self.mode = FlightMode::Hold;
-                        self.text(
-                            severity::WARNING,
-                            "Takeoff: the vehicle is short of the takeoff height; holding",
+                        self.change_mode(
+                            ModeState::Hold,
+                            Entry::KeepTarget,
+                            Some((
+                                Severity::Warning,
+                                "Takeoff: the vehicle is short of the takeoff height; holding",
+                            )),
                         );
                     }
-                    self.heartbeat_due = true;
                 }
             }
-            FlightMode::Land => self.descend(view, params),
-            FlightMode::Return => match self.rtl_phase {
-                RtlPhase::Climb => {
+            ModeState::Land => self.descend(view, params),
+            ModeState::Return(r) => match r.phase {
+                ReturnPhase::Climb => {
                     if self.refgen.settled() {
-                        self.rtl_phase = RtlPhase::Cruise;
+                        if let Some(r) = self.mode.return_mut() {
+                            r.phase = ReturnPhase::Cruise;
+                        }
                         let z = self.refgen.current().pos_m.z;
                         self.refgen.set_position_target(Vector3::new(0.0, 0.0, z));
                     }
                 }
-                RtlPhase::Cruise => {
+                ReturnPhase::Cruise => {
                     if self.refgen.settled() {
-                        self.rtl_phase = RtlPhase::Descend;
-                        self.text(severity::INFO, "Return: landing at home");
+                        if let Some(r) = self.mode.return_mut() {
+                            r.phase = ReturnPhase::Descend;
+                        }
+                        self.say(Severity::Info, "Return: landing at home");
                     }
                 }
-                RtlPhase::Descend => self.descend(view, params),
+                ReturnPhase::Descend => self.descend(view, params),
             },
-            FlightMode::Offboard => {
-                let fresh = self
+            ModeState::Offboard => {
+                if !self
                     .offboard
-                    .is_some_and(|o| self.offboard_fresh(o, params));
-                if !fresh {
-                    self.text(severity::WARNING, "Offboard setpoints lost: Hold");
-                    self.mode = FlightMode::Hold;
-                    self.heartbeat_due = true;
+                    .fresh(view.time_us, params.f(Param::ComOfLossT))
+                {
                     self.refgen.brake();
+                    self.change_mode(
+                        ModeState::Hold,
+                        Entry::KeepTarget,
+                        Some((Severity::Warning, "Offboard setpoints lost: Hold")),
+                    );
                 }
             }
-            FlightMode::Mission => {
-                if let Some(sp) = self.mission_sp {
+            ModeState::Mission(m) => {
+                if let Some(sp) = m.setpoint {
                     let target = frames::ned_to_nwu(sp.pos_ned_m);
                     if sp.kind == SetpointKind::Land {
                         self.descend(view, params);
@@ -982,9 +884,10 @@ impl Autopilot {
                     }
                 }
             }
-            FlightMode::Position | FlightMode::Hold => {}
+            ModeState::Position | ModeState::Hold => {}
         }
-        if self.phase == Phase::Ground {
+        // One land detector for every mode.
+        if self.detect_landing(view) {
             return DriveRequest::Idle;
         }
         DriveRequest::Closed(self.refgen.step(dt_s))
@@ -995,52 +898,64 @@ impl Autopilot {
         let snapshot = VehicleSnapshot {
             pos_ned_m: frames::nwu_to_ned(view.pos_m),
             yaw_ned_rad: frames::yaw_paper_to_ned(view.yaw_rad),
-            landed: self.phase != Phase::Airborne,
+            landed: !self.airborne(),
         };
-        self.mission_sp = self.mission.update(view.time_us, &snapshot);
+        let setpoint = self.mission.update(view.time_us, &snapshot);
+        if let Some(m) = self.mode.mission_mut() {
+            m.setpoint = setpoint;
+        }
         for e in self.mission.take_events() {
             if let ExecEvent::Completed(end) = e {
-                self.text(severity::INFO, "Mission complete");
+                self.say(Severity::Info, "Mission complete");
                 if end == EndAction::Hold {
-                    self.set_mode_internal(FlightMode::Hold);
+                    self.change_mode(ModeState::Hold, Entry::Fresh, None);
                 }
             }
-            if self.mission_events.len() < 64 {
-                self.mission_events.push(e);
-            }
+            self.events.push(AutopilotEvent::Mission(e));
         }
     }
 
-    /// Land-mode descent and landing detection.
+    /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,
+    /// MPC_LAND_SPEED for the last [`LAND_SLOW_HEIGHT_M`]; the land detector ends it.
     fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
-        let height = view.pos_m.z;
-        let v = if height > LAND_SLOW_HEIGHT_M {
+        let v = if view.pos_m.z > LAND_SLOW_HEIGHT_M {
             params.f(Param::MpcZVelMaxDn)
         } else {
             params.f(Param::MpcLandSpeed)
         };
         self.refgen.set_velocity_target(Vector3::new(0.0, 0.0, -v));
-        let touching = view.on_ground || height < TOUCHDOWN_HEIGHT_M;
-        if touching && view.vel_mps.z.abs() < 0.2 {
-            let since = *self.landed_detect_since_us.get_or_insert(view.time_us);
-            if view.time_us.saturating_sub(since) as f64 * 1e-6 >= LAND_DETECT_S {
-                self.phase = Phase::Ground;
-                self.landed_detect_since_us = None;
-                self.just_landed = true;
-                self.ground_since_us = view.time_us;
-                self.heartbeat_due = true;
-                self.text(severity::INFO, "Landing detected");
-            }
-        } else {
-            self.landed_detect_since_us = None;
+    }
+
+    /// Run the land detector; on a landing the rotors idle (and COM_DISARM_LAND starts). True
+    /// when the vehicle landed this step.
+    fn detect_landing(&mut self, view: &VehicleView) -> bool {
+        let input = LandInput {
+            time_us: view.time_us,
+            height_m: view.pos_m.z,
+            on_ground: view.on_ground,
+            vel_mps: view.vel_mps,
+            thrust_n: view.thrust_n,
+            hover_thrust_n: view.hover_thrust_n,
+            setpoint_vel_z_mps: self.refgen.current().vel_mps.z,
+        };
+        if !self.land_detector.update(&input) {
+            return false;
         }
+        self.land_detector.reset();
+        self.phase = Phase::Ground {
+            since_us: view.time_us,
+            landed: true,
+        };
+        self.events.push(AutopilotEvent::Landed);
+        self.say(Severity::Info, "Landing detected");
+        true
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::autopilot::command::CommandResult;
+    use crate::autopilot::command::{CommandResult, OffboardFrame, OffboardSetpoint};
 
     const DT: f64 = 0.001;
 
@@ -1067,6 +982,22 @@ mod tests {
 
         fn cmd(&mut self, c: VehicleCommand) -> CommandResult {
             self.ap.handle(c, &self.view, &self.params).result
+        }
+
+        /// Drain the autopilot's events.
+        fn events(&mut self) -> Vec<AutopilotEvent> {
+            std::iter::from_fn(|| self.ap.pop_event()).collect()
+        }
+
+        /// Drain the autopilot's events, keeping the texts.
+        fn texts(&mut self) -> Vec<&'static str> {
+            self.events()
+                .into_iter()
+                .filter_map(|e| match e {
+                    AutopilotEvent::Text { text, .. } => Some(text),
+                    _ => None,
+                })
+                .collect()
         }
 
         fn run(&mut self, seconds: f64) -> DriveRequest {
@@ -1175,10 +1106,7 @@ mod tests {
         s.run(10.0);
         assert_eq!(s.ap.landed_state(), LandedState::OnGround);
         assert!(!s.ap.armed(), "auto-disarmed");
-        let mut texts = Vec::new();
-        while let Some((_, t)) = s.ap.pop_text() {
-            texts.push(t);
-        }
+        let texts = s.texts();
         assert!(
             texts.contains(&"Landing detected") && texts.contains(&"Landed: disarmed"),
             "{texts:?}"
@@ -1319,7 +1247,7 @@ mod tests {
             let sp = if k % 2 == 0 { high } else { far };
             assert_eq!(s.cmd(VehicleCommand::Offboard(sp)), CommandResult::Denied);
             s.run(0.05);
-            texts.extend(std::iter::from_fn(|| s.ap.pop_text().map(|(_, t)| t)));
+            texts.extend(s.texts());
         }
         assert_eq!(
             texts,
@@ -1395,7 +1323,7 @@ mod tests {
         };
         assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 2)), CommandResult::Accepted);
         assert_eq!(s.ap.motor_failed(), [false, true, false, false]);
-        assert!(s.ap.take_rotor_changed());
+        assert!(s.events().contains(&AutopilotEvent::RotorsChanged));
         assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 0)), CommandResult::Accepted);
         assert_eq!(s.ap.motor_failed(), [true; 4]);
         assert_eq!(s.cmd(inj(FAILURE_TYPE_OK, 0)), CommandResult::Accepted);

@@ -2,6 +2,11 @@
 //! mission execution ([`mission_exec`]), offboard, failure injection and the vehicle's
 //! parameter table.
 //!
+//! [`commander`] holds the [`Autopilot`] (the state every mode shares, and the step); the
+//! active mode and its own data are [`mode_state`], the land detector every mode uses is
+//! [`land_detector`], the offboard setpoint stream is [`offboard`], and everything the
+//! autopilot tells the outside goes through one [`events::EventQueue`].
+//!
 //! Pure logic with time passed in: it never touches sockets, tokio, the wall clock or the
 //! MAVLink wire format (the link decodes MAVLink into [`VehicleCommand`]), and it never steps the
 //! simulation (the runner's vehicle does, with the [`DriveRequest`] it yields).
@@ -9,12 +14,18 @@
 pub mod command;
 pub mod commander;
 pub mod config;
+pub mod events;
+pub mod land_detector;
 pub mod mission_exec;
 pub mod mode;
+pub mod mode_state;
+pub mod offboard;
 pub mod params;
 
 pub use command::{CommandOutcome, CommandResult, VehicleCommand};
 pub use commander::{Autopilot, DriveRequest, VehicleView};
 pub use config::VehicleConfig;
+pub use events::{AutopilotEvent, EventQueue, Severity};
 pub use mode::{FlightMode, LandedState};
+pub use mode_state::ModeState;
 pub use params::{Param, ParamKind, ParamTable, ParamValue};

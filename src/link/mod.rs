@@ -21,7 +21,8 @@ use crate::autopilot::command::{
 use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
-    CommandOutcome, CommandResult, Param, ParamKind, ParamTable, ParamValue, VehicleCommand,
+    CommandOutcome, CommandResult, Param, ParamKind, ParamTable, ParamValue, Severity,
+    VehicleCommand,
 };
 use codec::{Body, Encoder, Frame, RawCommand};
 use mission::{MissionProtocol, Peer, TransferState};
@@ -67,8 +68,6 @@ pub trait VehicleApi {
     fn mission_mut(&mut self) -> &mut MissionProtocol;
     /// Mission execution: current seq, run state, Mission mode active.
     fn mission_progress(&self) -> (u16, MissionRunState, bool);
-    /// The oldest unsent mission execution event.
-    fn pop_mission_event(&mut self) -> Option<ExecEvent>;
 }
 
 /// Mission messages every link sends: MISSION_CURRENT on a change, MISSION_ITEM_REACHED,
@@ -79,10 +78,16 @@ pub struct MissionBroadcast {
 }
 
 impl MissionBroadcast {
-    /// Collect what is new; true when there is something to send.
-    pub fn collect(&mut self, api: &mut dyn VehicleApi) -> bool {
+    /// Collect what is new: the mission execution `events` taken from the vehicle since the
+    /// last call (its event outbox), then the execution state; true when there is something to
+    /// send.
+    pub fn collect(
+        &mut self,
+        api: &mut dyn VehicleApi,
+        events: impl IntoIterator<Item = ExecEvent>,
+    ) -> bool {
         self.msgs.clear();
-        mission_updates(api, &mut self.msgs);
+        mission_updates(api, events, &mut self.msgs);
         !self.msgs.is_empty()
     }
 
@@ -100,8 +105,12 @@ impl MissionBroadcast {
 /// MISSION_ITEM_REACHED goes before the MISSION_CURRENT that moves past the item, as PX4 sends
 /// them: MAVSDK sets its progress to `reached + 1` on a REACHED, so the other order makes its
 /// progress step back when a tick passes more than one item (a skipped DO_* item).
-fn mission_updates(api: &mut dyn VehicleApi, out: &mut Vec<MavMessage>) {
-    while let Some(e) = api.pop_mission_event() {
+fn mission_updates(
+    api: &mut dyn VehicleApi,
+    events: impl IntoIterator<Item = ExecEvent>,
+    out: &mut Vec<MavMessage>,
+) {
+    for e in events {
         match e {
             ExecEvent::Reached(seq) => out.push(MissionProtocol::item_reached(seq)),
             ExecEvent::Skipped { seq, command } => {
@@ -220,6 +229,20 @@ fn finite(v: f32) -> Option<f64> {
     v.is_finite().then_some(f64::from(v))
 }
 
+/// The autopilot's [`Severity`] on the wire (the same syslog numbering).
+pub fn mav_severity(severity: Severity) -> MavSeverity {
+    match severity {
+        Severity::Emergency => MavSeverity::MAV_SEVERITY_EMERGENCY,
+        Severity::Alert => MavSeverity::MAV_SEVERITY_ALERT,
+        Severity::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+        Severity::Error => MavSeverity::MAV_SEVERITY_ERROR,
+        Severity::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+        Severity::Notice => MavSeverity::MAV_SEVERITY_NOTICE,
+        Severity::Info => MavSeverity::MAV_SEVERITY_INFO,
+        Severity::Debug => MavSeverity::MAV_SEVERITY_DEBUG,
+    }
+}
+
 /// Bytes of text in one STATUSTEXT frame.
 pub const STATUSTEXT_LEN: usize = 50;
 
@@ -305,17 +328,8 @@ impl Link {
 
     /// Send a STATUSTEXT. A text longer than one frame's 50 bytes goes as MAVLink 2 chunks
     /// sharing a nonzero `id` (QGroundControl and MAVSDK join them), so no reason is cut short.
-    pub fn send_statustext(&mut self, severity: u8, text: &str, out: &mut Outbox) {
-        let sev = match severity {
-            0 => MavSeverity::MAV_SEVERITY_EMERGENCY,
-            1 => MavSeverity::MAV_SEVERITY_ALERT,
-            2 => MavSeverity::MAV_SEVERITY_CRITICAL,
-            3 => MavSeverity::MAV_SEVERITY_ERROR,
-            4 => MavSeverity::MAV_SEVERITY_WARNING,
-            5 => MavSeverity::MAV_SEVERITY_NOTICE,
-            6 => MavSeverity::MAV_SEVERITY_INFO,
-            _ => MavSeverity::MAV_SEVERITY_DEBUG,
-        };
+    pub fn send_statustext(&mut self, severity: Severity, text: &str, out: &mut Outbox) {
+        let sev = mav_severity(severity);
         let id = if text.len() > STATUSTEXT_LEN {
             self.statustext_id = self.statustext_id.wrapping_add(1).max(1);
             self.statustext_id
@@ -473,7 +487,11 @@ impl Link {
         match m {
             MavMessage::SET_MODE(d) if d.target_system == self.system_id => {
                 if d.base_mode.bits() & 1 == 0 {
-                    self.send_statustext(4, "SET_MODE without custom mode ignored", out);
+                    self.send_statustext(
+                        Severity::Warning,
+                        "SET_MODE without custom mode ignored",
+                        out,
+                    );
                     return;
                 }
                 let main = ((d.custom_mode >> 16) & 0xff) as u8;
@@ -481,7 +499,7 @@ impl Link {
                 let o = api.command(VehicleCommand::SetMode { main, sub });
                 if o.result != CommandResult::Accepted {
                     let why = o.reason.unwrap_or("Mode change refused");
-                    self.send_statustext(4, why, out);
+                    self.send_statustext(Severity::Warning, why, out);
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(d)
@@ -504,7 +522,7 @@ impl Link {
             MavMessage::PARAM_SET(d) if self.for_us(d.target_system, d.target_component) => {
                 let name = d.param_id.to_str().unwrap_or("");
                 let Some(p) = Param::from_name(name) else {
-                    self.send_statustext(4, "PARAM_SET: unknown parameter", out);
+                    self.send_statustext(Severity::Warning, "PARAM_SET: unknown parameter", out);
                     return;
                 };
                 // The declared type says how to read the float (PX4 bytewise); the value is
@@ -529,7 +547,7 @@ impl Link {
                                 def.name
                             ),
                         };
-                        self.send_statustext(4, &text, out);
+                        self.send_statustext(Severity::Warning, &text, out);
                     }
                 }
                 self.send_param(p, api.params(), out);
@@ -638,9 +656,9 @@ impl Link {
                 if let Some(why) = outcome.reason {
                     self.send_statustext(
                         if outcome.result == CommandResult::Accepted {
-                            6
+                            Severity::Info
                         } else {
-                            4
+                            Severity::Warning
                         },
                         why,
                         out,
@@ -676,7 +694,7 @@ impl Link {
                 };
                 self.send_ack(c.command, result, sender, out);
                 if let Some(why) = r.err().and_then(|e| e.reason()) {
-                    self.send_statustext(4, why, out);
+                    self.send_statustext(Severity::Warning, why, out);
                 }
             }
             CommandKind::SetMissionCurrent(p1, p2) => {
@@ -696,7 +714,7 @@ impl Link {
             }
             CommandKind::Denied(why) => {
                 self.send_ack(c.command, CommandResult::Denied, sender, out);
-                self.send_statustext(4, why, out);
+                self.send_statustext(Severity::Warning, why, out);
             }
             CommandKind::Unsupported => {
                 self.send_ack(c.command, CommandResult::Unsupported, sender, out)

@@ -62,9 +62,6 @@ impl VehicleApi for TestVehicle {
     fn mission_progress(&self) -> (u16, MissionRunState, bool) {
         self.ap.mission_progress()
     }
-    fn pop_mission_event(&mut self) -> Option<ExecEvent> {
-        self.ap.pop_mission_event()
-    }
 }
 
 const GCS: (u8, u8) = (255, 190);
@@ -640,6 +637,16 @@ fn statustexts(msgs: &[MavMessage]) -> Vec<String> {
 }
 
 #[test]
+fn every_autopilot_severity_keeps_its_number_on_the_wire() {
+    use Severity::*;
+    for s in [
+        Emergency, Alert, Critical, Error, Warning, Notice, Info, Debug,
+    ] {
+        assert_eq!(mav_severity(s) as u8, s.level(), "{s:?}");
+    }
+}
+
+#[test]
 fn long_statustexts_go_as_chunks_that_join_to_the_whole_text() {
     let mut link = Link::new(LinkKind::Gcs, 1);
     let short = "Takeoff denied: vehicle crashed";
@@ -647,7 +654,7 @@ fn long_statustexts_go_as_chunks_that_join_to_the_whole_text() {
     let exact: String = "0123456789".repeat(10);
     let mut out = Outbox::new();
     for t in [short, long, exact.as_str(), long] {
-        link.send_statustext(4, t, &mut out);
+        link.send_statustext(Severity::Warning, t, &mut out);
     }
     let msgs = replies(&out);
     let frames: Vec<_> = msgs

@@ -522,37 +522,27 @@ fn after_vehicle_change(
     tlog: &mut Tlog,
     mission: &mut MissionBroadcast,
 ) {
-    if mission.collect(vehicle) {
+    let events = vehicle.take_events();
+    if mission.collect(vehicle, events.mission()) {
         for io in links.iter_mut() {
             mission.send(&mut io.link, out);
             flush(io, out, tlog);
         }
     }
-    let hb = vehicle.take_heartbeat_due();
-    let mut texts = [(0u8, ""); 4];
-    let mut n = 0;
-    while n < texts.len() {
-        match vehicle.pop_text() {
-            Some(t) => {
-                texts[n] = t;
-                n += 1;
-            }
-            None => break,
-        }
-    }
-    if !hb && n == 0 {
+    let hb = events.heartbeat_due();
+    if !hb && events.texts().next().is_none() {
         return;
     }
     for io in links.iter_mut() {
         if hb {
             io.link.send_heartbeat(vehicle.status(), out);
         }
-        for (sev, text) in &texts[..n] {
-            io.link.send_statustext(*sev, text, out);
+        for (severity, text) in events.texts() {
+            io.link.send_statustext(severity, text, out);
         }
         flush(io, out, tlog);
     }
-    for (_, text) in &texts[..n] {
+    for (_, text) in events.texts() {
         tracing::info!("vehicle: {text}");
     }
 }

@@ -149,7 +149,7 @@ pub fn run(
             leg.sum_sq += e * e;
             leg.n += 1;
         }
-        while let Some(e) = v.take_mission_event() {
+        for e in v.take_events().mission() {
             match e {
                 ExecEvent::Reached(seq) => {
                     report.legs.push(leg.close(seq, true, t));

@@ -2,15 +2,17 @@
 //! one tick at a time, with live parameter changes applied to the simulation.
 //!
 //! Owns the glue only: no sockets, no clock (vehicle time is the simulation's), no MAVLink wire
-//! format. The link reaches it through [`VehicleApi`].
+//! format. The link reaches it through [`VehicleApi`]. What the autopilot tells the outside
+//! (texts, mode and arm changes, landing, mission progress) is drained from it in one place,
+//! [`Vehicle::drain_autopilot`], and handed on through [`Vehicle::take_events`].
 
 use nalgebra::Vector3;
 
-use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
+use crate::autopilot::mission_exec::MissionRunState;
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
-    Autopilot, CommandOutcome, DriveRequest, Param, ParamTable, ParamValue, VehicleCommand,
-    VehicleConfig, VehicleView,
+    Autopilot, AutopilotEvent, CommandOutcome, DriveRequest, EventQueue, Param, ParamTable,
+    ParamValue, VehicleCommand, VehicleConfig, VehicleView,
 };
 use crate::config::{ConfigError, InitialState, ReferenceConfig, Scenario, WindConfig};
 use crate::control::{ControllerKind, Gains};
@@ -151,6 +153,8 @@ pub struct Vehicle {
     battery_used_mah: f64,
     /// Stored plans and transfers (shared by both links).
     mission: MissionProtocol,
+    /// The autopilot's events not yet taken by the station ([`Vehicle::take_events`]).
+    events: EventQueue,
 }
 
 impl Vehicle {
@@ -226,6 +230,7 @@ impl Vehicle {
                 system_id: config.system_id,
                 component_id: COMPONENT_ID,
             }),
+            events: EventQueue::new(),
         };
         v.refresh_status();
         Ok(v)
@@ -246,14 +251,23 @@ impl Vehicle {
         &self.autopilot
     }
 
-    /// True once after arm state or mode changed.
-    pub fn take_heartbeat_due(&mut self) -> bool {
-        self.autopilot.take_heartbeat_due()
+    /// The events since the last call, oldest first: texts to broadcast, mode / arm changes and
+    /// landings (send a HEARTBEAT now), mission progress (MISSION_ITEM_REACHED, skipped items),
+    /// rotor changes. Taken by value from a bounded queue; nothing is allocated.
+    pub fn take_events(&mut self) -> EventQueue {
+        self.events.take()
     }
 
-    /// The next STATUSTEXT to broadcast.
-    pub fn pop_text(&mut self) -> Option<(u8, &'static str)> {
-        self.autopilot.pop_text()
+    /// The one place the autopilot's outbox is drained, after every step and command: what is
+    /// the vehicle's own business is done here (a rotor failure reaches the simulation before
+    /// the next step), and every event goes on to [`Vehicle::take_events`].
+    fn drain_autopilot(&mut self) {
+        while let Some(e) = self.autopilot.pop_event() {
+            if e == AutopilotEvent::RotorsChanged {
+                self.apply_rotors();
+            }
+            self.events.push(e);
+        }
     }
 
     fn view(&self) -> VehicleView {
@@ -267,6 +281,7 @@ impl Vehicle {
             on_ground: snap.on_ground,
             crashed: snap.crashed,
             hover_thrust_n: self.hover_thrust_n,
+            thrust_n: snap.u_cmd[0],
         }
     }
 
@@ -311,9 +326,7 @@ impl Vehicle {
         let view = self.view();
         let dt = self.sim.dt_s();
         let request = self.autopilot.step(&view, &self.params, dt);
-        if self.autopilot.take_rotor_changed() {
-            self.apply_rotors();
-        }
+        self.drain_autopilot();
         match request {
             DriveRequest::Idle => {
                 self.sim.tick(Drive::Idle);
@@ -442,12 +455,6 @@ impl Vehicle {
     pub fn sim(&self) -> &Sim {
         &self.sim
     }
-
-    /// The autopilot's mission events (reached, skipped, completed) not yet taken; the live link
-    /// takes them for MISSION_ITEM_REACHED, a headless run for its per-leg metrics.
-    pub fn take_mission_event(&mut self) -> Option<ExecEvent> {
-        self.autopilot.pop_mission_event()
-    }
 }
 
 impl VehicleApi for Vehicle {
@@ -455,9 +462,7 @@ impl VehicleApi for Vehicle {
         self.sync_mission();
         let view = self.view();
         let outcome = self.autopilot.handle(cmd, &view, &self.params);
-        if self.autopilot.take_rotor_changed() {
-            self.apply_rotors();
-        }
+        self.drain_autopilot();
         self.refresh_status();
         outcome
     }
@@ -495,10 +500,6 @@ impl VehicleApi for Vehicle {
 
     fn mission_progress(&self) -> (u16, MissionRunState, bool) {
         self.autopilot.mission_progress()
-    }
-
-    fn pop_mission_event(&mut self) -> Option<ExecEvent> {
-        self.autopilot.pop_mission_event()
     }
 }
 
@@ -573,7 +574,7 @@ mod tests {
         let mut texts = Vec::new();
         for _ in 0..30 {
             fly(&mut v, 1.0);
-            texts.extend(std::iter::from_fn(|| v.pop_text().map(|(_, t)| t)));
+            texts.extend(v.take_events().texts().map(|(_, t)| t));
         }
         assert!(v.status().pos_ned_m.z > -0.2, "{:?}", v.status().pos_ned_m);
         assert!(
