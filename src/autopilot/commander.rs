@@ -956,6 +956,7 @@ impl Autopilot {
 mod tests {
     use super::*;
     use crate::autopilot::command::{CommandResult, OffboardFrame, OffboardSetpoint};
+    use crate::autopilot::mission_exec::MissionRunState;
 
     const DT: f64 = 0.001;
 
@@ -1445,5 +1446,232 @@ mod tests {
         );
         assert!(!s.ap.armed());
         assert_eq!(s.ap.landed_state(), LandedState::OnGround);
+    }
+
+    fn arm(s: &mut Script) {
+        s.cmd(VehicleCommand::ArmDisarm {
+            arm: true,
+            force: false,
+        });
+    }
+
+    fn mode_changes(events: &[AutopilotEvent]) -> Vec<(FlightMode, FlightMode)> {
+        events
+            .iter()
+            .filter_map(|e| match *e {
+                AutopilotEvent::ModeChanged { from, to } => Some((from, to)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn velocity_setpoint(down_mps: f64) -> OffboardSetpoint {
+        OffboardSetpoint {
+            frame: OffboardFrame::LocalNed,
+            position: None,
+            velocity_ned_mps: Some(Vector3::new(0.0, 0.0, down_mps)),
+            yaw_ned_rad: None,
+            yaw_rate_ned_radps: None,
+        }
+    }
+
+    /// Every path that changes the mode (commands, the autopilot's own decisions) yields exactly
+    /// one ModeChanged event, and a request that changes nothing yields none.
+    #[test]
+    fn every_mode_change_yields_exactly_one_heartbeat_event() {
+        use FlightMode::*;
+        let mut s = Script::new();
+        arm(&mut s);
+        assert_eq!(
+            s.events(),
+            [
+                AutopilotEvent::ArmedChanged { armed: true },
+                AutopilotEvent::Text {
+                    severity: Severity::Info,
+                    text: "Armed"
+                }
+            ]
+        );
+        let expect = |s: &mut Script, what: &str, want: &[(FlightMode, FlightMode)]| {
+            let got = mode_changes(&s.events());
+            assert_eq!(got, want, "{what}");
+        };
+        s.cmd(VehicleCommand::Takeoff {
+            alt_m: Some(5.0),
+            yaw_ned_rad: None,
+        });
+        expect(&mut s, "takeoff", &[(Hold, Takeoff)]);
+        s.cmd(VehicleCommand::Takeoff {
+            alt_m: Some(6.0),
+            yaw_ned_rad: None,
+        });
+        expect(&mut s, "a second takeoff: new height, same mode", &[]);
+        s.run(10.0);
+        expect(&mut s, "takeoff complete", &[(Takeoff, Hold)]);
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+        expect(&mut s, "SET_MODE Position", &[(Hold, Position)]);
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+        expect(&mut s, "a resend", &[]);
+        let here = Geodetic::default();
+        s.cmd(VehicleCommand::Reposition {
+            speed_mps: None,
+            yaw_ned_rad: None,
+            target: GlobalTarget {
+                lat_deg: Some(here.lat_deg),
+                lon_deg: Some(here.lon_deg),
+                alt_m: None,
+                alt_ref: AltitudeRef::Amsl,
+            },
+        });
+        expect(&mut s, "reposition", &[(Position, Hold)]);
+        s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.0)));
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 });
+        expect(&mut s, "offboard", &[(Hold, Offboard)]);
+        s.run(1.2);
+        expect(&mut s, "stream lost", &[(Offboard, Hold)]);
+        s.cmd(VehicleCommand::ReturnToLaunch);
+        expect(&mut s, "RTL", &[(Hold, Return)]);
+        s.cmd(VehicleCommand::ReturnToLaunch);
+        expect(&mut s, "RTL again restarts the climb, same mode", &[]);
+        s.cmd(VehicleCommand::Land { yaw_ned_rad: None });
+        expect(&mut s, "land", &[(Return, Land)]);
+        s.run(15.0);
+        let events = s.events();
+        assert!(
+            mode_changes(&events).is_empty(),
+            "landing is no mode change"
+        );
+        assert_eq!(
+            events.iter().filter(|e| e.wants_heartbeat()).count(),
+            2,
+            "landed, disarmed: {events:?}"
+        );
+        assert!(!s.ap.armed());
+    }
+
+    /// A mission being flown and replaced: the autopilot's own change to Hold, said once.
+    #[test]
+    fn a_mission_replaced_in_flight_holds_with_one_change_and_one_text() {
+        let mut s = Script::new();
+        let home = Geodetic::default();
+        let wp = |north_m: f64| {
+            let g = frames::ned_to_geodetic(&home, Vector3::new(north_m, 0.0, 0.0));
+            MissionItem {
+                command: 16,
+                frame: 3,
+                params: [0.0, 0.0, 0.0, f32::NAN],
+                x: (g.lat_deg * 1e7).round() as i32,
+                y: (g.lon_deg * 1e7).round() as i32,
+                z: 5.0,
+                autocontinue: 1,
+                current: 0,
+            }
+        };
+        s.ap.load_mission(&[wp(10.0), wp(20.0)], &s.params);
+        arm(&mut s);
+        assert_eq!(
+            s.cmd(VehicleCommand::SetFlightMode(FlightMode::Mission)),
+            CommandResult::Accepted
+        );
+        s.run(3.0);
+        assert!(s.ap.mission_setpoint().is_some());
+        s.events();
+        s.ap.load_mission(&[wp(5.0)], &s.params);
+        let events = s.events();
+        assert_eq!(
+            mode_changes(&events),
+            [(FlightMode::Mission, FlightMode::Hold)]
+        );
+        assert!(events.contains(&AutopilotEvent::Text {
+            severity: Severity::Warning,
+            text: "Mission replaced: holding"
+        }));
+        assert_eq!(s.ap.mission_setpoint(), None, "Mission's data went with it");
+        let (seq, state, in_mission) = s.ap.mission_progress();
+        assert_eq!(
+            (seq, state, in_mission),
+            (0, MissionRunState::NotStarted, false)
+        );
+    }
+
+    /// Offboard velocity setpoints bring the vehicle down: the land detector (not only Land
+    /// mode's) sees the landing, and COM_DISARM_LAND disarms.
+    #[test]
+    fn offboard_descending_onto_the_ground_lands_and_disarms() {
+        let mut s = Script::new();
+        arm(&mut s);
+        s.cmd(VehicleCommand::Takeoff {
+            alt_m: Some(3.0),
+            yaw_ned_rad: None,
+        });
+        s.run(8.0);
+        assert!((s.view.pos_m.z - 3.0).abs() < 0.05, "{:?}", s.view.pos_m);
+        s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.5)));
+        assert_eq!(
+            s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+            CommandResult::Accepted
+        );
+        s.events();
+        let mut landed_at = None;
+        for k in 0..240 {
+            // 20 Hz for 12 s.
+            s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.5)));
+            s.run(0.05);
+            if landed_at.is_none() && s.ap.landed_state() == LandedState::OnGround {
+                landed_at = Some(k);
+            }
+        }
+        let texts = s.texts();
+        assert!(
+            texts.contains(&"Landing detected") && texts.contains(&"Landed: disarmed"),
+            "{texts:?}"
+        );
+        assert!(!s.ap.armed());
+        assert_eq!(s.ap.mode(), FlightMode::Offboard, "PX4 stays in Offboard");
+        // 3 m at 0.5 m/s: 6 s, plus about 2 s of the reference's jerk-limited start, then 0.3 s
+        // to detect.
+        let t = landed_at.map(|k| k as f64 * 0.05);
+        assert!(t.is_some_and(|t| (7.0..9.5).contains(&t)), "{t:?}");
+    }
+
+    /// Position / Hold at a setpoint on the ground rests there: no descending setpoint, no
+    /// landing (as PX4). Asked to descend from there (Land), it lands at once.
+    #[test]
+    fn resting_on_the_ground_at_the_setpoint_is_no_landing_until_a_setpoint_descends() {
+        let mut s = Script::new();
+        arm(&mut s);
+        s.cmd(VehicleCommand::Takeoff {
+            alt_m: Some(3.0),
+            yaw_ned_rad: None,
+        });
+        s.run(8.0);
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+        let ground = GlobalTarget {
+            lat_deg: None,
+            lon_deg: None,
+            alt_m: Some(0.0),
+            alt_ref: AltitudeRef::Home,
+        };
+        assert_eq!(
+            s.cmd(VehicleCommand::Reposition {
+                speed_mps: None,
+                yaw_ned_rad: None,
+                target: ground
+            }),
+            CommandResult::Accepted
+        );
+        s.run(15.0);
+        assert!(s.view.pos_m.z < 0.01, "{:?}", s.view.pos_m);
+        assert!(s.ap.armed() && s.ap.airborne(), "resting, not landed");
+        assert_eq!(s.ap.land_stage(), LandStage::Flying);
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+        s.run(5.0);
+        assert!(s.ap.armed() && s.ap.airborne(), "Position too");
+        s.events();
+        s.cmd(VehicleCommand::Land { yaw_ned_rad: None });
+        // The descent's jerk-limited start takes about 1.3 s to pass 0.1 m/s, then 0.3 s.
+        s.run(2.5);
+        assert_eq!(s.ap.landed_state(), LandedState::OnGround);
+        assert!(s.texts().contains(&"Landing detected"));
     }
 }

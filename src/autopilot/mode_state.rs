@@ -248,6 +248,27 @@ mod tests {
         }
     }
 
+    /// The type keeps the state private to this module; this keeps the autopilot from
+    /// replacing the whole [`ActiveMode`] behind [`ActiveMode::change`]'s back.
+    #[test]
+    fn the_autopilot_changes_modes_only_through_change() {
+        let src = include_str!("commander.rs");
+        assert!(
+            !src.contains("self.mode ="),
+            "assign through ActiveMode::change"
+        );
+        assert_eq!(
+            src.matches("ActiveMode::new(").count(),
+            1,
+            "only at construction"
+        );
+        assert_eq!(
+            src.matches("self.mode.change(").count(),
+            1,
+            "only in change_mode"
+        );
+    }
+
     #[test]
     fn re_entering_a_mode_with_new_data_is_no_mode_change_and_drops_the_old_data() {
         let mut m = ActiveMode::new(ModeState::takeoff(2.5));

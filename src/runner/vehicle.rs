@@ -591,6 +591,59 @@ mod tests {
         assert!(!v.status().armed, "landed and disarmed: {texts:?}");
     }
 
+    /// Brought down in Offboard by a velocity setpoint (how offboard programs often end a
+    /// flight): the land detector sees the landing in the real simulation, as in every mode, and
+    /// COM_DISARM_LAND disarms, as on PX4. Before it, the vehicle sat on the ground armed.
+    #[test]
+    fn an_offboard_velocity_descent_lands_and_disarms_in_the_real_simulation() {
+        use crate::autopilot::CommandResult;
+        use crate::autopilot::command::{OffboardFrame, OffboardSetpoint};
+        let mut v = Vehicle::new(None, &VehicleConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(v.set_param(Param::MisTakeoffAlt, 3.0).is_ok());
+        v.arm_and_take_off();
+        fly(&mut v, 10.0);
+        assert!(
+            (-v.status().pos_ned_m.z - 3.0).abs() < 0.1,
+            "{:?}",
+            v.status().pos_ned_m
+        );
+        let down = VehicleCommand::Offboard(OffboardSetpoint {
+            frame: OffboardFrame::LocalNed,
+            position: None,
+            velocity_ned_mps: Some(Vector3::new(0.0, 0.0, 0.7)),
+            yaw_ned_rad: None,
+            yaw_rate_ned_radps: None,
+        });
+        v.command(down);
+        let o = v.command(VehicleCommand::SetMode { main: 6, sub: 0 });
+        assert_eq!(o.result, CommandResult::Accepted, "{o:?}");
+        let _ = v.take_events();
+        let mut texts = Vec::new();
+        let mut landed_at_s = None;
+        for k in 0..300 {
+            // The setpoint stream at 20 Hz, for 15 s.
+            v.command(down);
+            fly(&mut v, 0.05);
+            texts.extend(v.take_events().texts().map(|(_, t)| t));
+            if landed_at_s.is_none() && v.status().landed_state == LandedState::OnGround {
+                landed_at_s = Some(k as f64 * 0.05);
+            }
+        }
+        assert!(
+            texts.contains(&"Landing detected") && texts.contains(&"Landed: disarmed"),
+            "{texts:?}"
+        );
+        assert!(!v.status().armed && !v.status().crashed);
+        assert_eq!(v.autopilot().mode(), FlightMode::Offboard);
+        assert!(
+            v.status().pos_ned_m.z.abs() < 1e-6,
+            "{:?}",
+            v.status().pos_ned_m
+        );
+        // 3 m at 0.7 m/s after the reference's jerk-limited start: landed within 10 s.
+        assert!(landed_at_s.is_some_and(|t| t < 10.0), "{landed_at_s:?}");
+    }
+
     #[test]
     fn sim_parameters_reach_the_simulation() {
         let mut v = Vehicle::new(None, &VehicleConfig::default()).unwrap_or_else(|e| panic!("{e}"));
