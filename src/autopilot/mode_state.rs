@@ -252,21 +252,16 @@ mod tests {
     /// replacing the whole [`ActiveMode`] behind [`ActiveMode::change`]'s back.
     #[test]
     fn the_autopilot_changes_modes_only_through_change() {
-        let src = include_str!("commander.rs");
-        assert!(
-            !src.contains("self.mode ="),
-            "assign through ActiveMode::change"
-        );
-        assert_eq!(
-            src.matches("ActiveMode::new(").count(),
-            1,
-            "only at construction"
-        );
-        assert_eq!(
-            src.matches("self.mode.change(").count(),
-            1,
-            "only in change_mode"
-        );
+        let sources = [
+            include_str!("commander/mod.rs"),
+            include_str!("commander/commands.rs"),
+            include_str!("commander/flight.rs"),
+        ];
+        let count =
+            |needle: &str| -> usize { sources.iter().map(|s| s.matches(needle).count()).sum() };
+        assert_eq!(count("self.mode ="), 0, "assign through ActiveMode::change");
+        assert_eq!(count("ActiveMode::new("), 1, "only at construction");
+        assert_eq!(count("self.mode.change("), 1, "only in change_mode");
     }
 
     #[test]

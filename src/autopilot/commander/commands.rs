@@ -1,0 +1,247 @@
+//! The autopilot's command handlers: arming, takeoff, mode requests, reposition, speed
+//! changes, failure injection. Each checks the command against the vehicle's state, answers
+//! with a [`CommandOutcome`] and changes modes only through `change_mode`.
+
+use nalgebra::Vector3;
+
+use super::Autopilot;
+use crate::autopilot::command::{
+    AltitudeRef, CommandOutcome, FAILURE_TYPE_OFF, FAILURE_TYPE_OK, FAILURE_UNIT_MOTOR,
+    GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, SpeedKind,
+};
+use crate::autopilot::events::{AutopilotEvent, Severity};
+use crate::autopilot::mode::FlightMode;
+use crate::autopilot::mode_state::{Entry, ModeState};
+use crate::autopilot::params::{Param, ParamTable};
+use crate::frames::{self, Geodetic};
+
+impl Autopilot {
+    pub(super) fn arm_disarm(&mut self, arm: bool, force: bool) -> CommandOutcome {
+        if arm {
+            if self.armed {
+                return CommandOutcome::ACCEPTED;
+            }
+            if self.crashed && !force {
+                return CommandOutcome::denied("Arming denied: vehicle crashed");
+            }
+            // Return cannot start on the ground; Mission can (QGC's Start Mission sets the mode,
+            // then arms).
+            if self.mode() == FlightMode::Return && !force {
+                return CommandOutcome::denied("Arming denied: switch to Hold first");
+            }
+            self.set_armed(true);
+            self.say(Severity::Info, "Armed");
+            CommandOutcome::ACCEPTED
+        } else {
+            if !self.armed {
+                return CommandOutcome::ACCEPTED;
+            }
+            if self.airborne() && !force {
+                return CommandOutcome::denied("Disarming denied: in flight (use force)");
+            }
+            self.disarm("Disarmed");
+            CommandOutcome::ACCEPTED
+        }
+    }
+
+    /// Height above home for a takeoff altitude `alt_m` (param 7). PX4 reads param 7 as AMSL; a
+    /// value not above home is read as a height above home (what pymavlink scripts written for
+    /// ArduPilot send); NaN or <= 0.5 m means MIS_TAKEOFF_ALT. More than
+    /// [`MAX_HEIGHT_ABOVE_HOME_M`] above home is refused.
+    fn takeoff_height(&self, alt_m: Option<f64>, params: &ParamTable) -> Option<f64> {
+        let h = match alt_m {
+            Some(a) if a.is_finite() && a > self.home.alt_amsl_m + 0.5 => a - self.home.alt_amsl_m,
+            Some(a) if a.is_finite() && a > 0.5 => a,
+            _ => params.f(Param::MisTakeoffAlt),
+        };
+        (h <= MAX_HEIGHT_ABOVE_HOME_M).then_some(h.max(0.5))
+    }
+
+    pub(super) fn takeoff(
+        &mut self,
+        alt_m: Option<f64>,
+        yaw_ned_rad: Option<f64>,
+        params: &ParamTable,
+    ) -> CommandOutcome {
+        if self.crashed {
+            return CommandOutcome::denied("Takeoff denied: vehicle crashed");
+        }
+        let Some(height_m) = self.takeoff_height(alt_m, params) else {
+            return CommandOutcome::denied("Takeoff denied: altitude over 500 m above home");
+        };
+        if let Some(y) = yaw_ned_rad {
+            self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
+        }
+        self.change_mode(ModeState::takeoff(height_m), Entry::Fresh, None);
+        CommandOutcome::ACCEPTED
+    }
+
+    /// A mode asked for by SET_MODE / DO_SET_MODE, RTL or MISSION_START: checked, then entered
+    /// (a repeated request changes nothing, except Return, which restarts its climb).
+    pub(super) fn request_mode(&mut self, mode: FlightMode, params: &ParamTable) -> CommandOutcome {
+        let state = match mode {
+            FlightMode::Offboard => {
+                if !self
+                    .offboard
+                    .fresh(self.now_us(), params.f(Param::ComOfLossT))
+                {
+                    return CommandOutcome::denied("Offboard denied: no setpoint stream");
+                }
+                ModeState::Offboard
+            }
+            FlightMode::Return => {
+                if !self.airborne() {
+                    return CommandOutcome::denied("Return denied: not flying");
+                }
+                ModeState::return_to_launch()
+            }
+            FlightMode::Mission => {
+                if self.crashed {
+                    return CommandOutcome::denied("Mission denied: vehicle crashed");
+                }
+                if !self.mission.start(&self.mission_snapshot()) {
+                    return CommandOutcome::denied("Mission denied: no mission loaded");
+                }
+                if let Some(m) = self.mode.mission_mut() {
+                    m.setpoint = None;
+                }
+                ModeState::mission()
+            }
+            FlightMode::Takeoff => {
+                if self.crashed {
+                    return CommandOutcome::denied("Takeoff denied: vehicle crashed");
+                }
+                let mut height_m = params.f(Param::MisTakeoffAlt);
+                if self.airborne() {
+                    height_m = height_m.max(self.view.pos_m.z);
+                }
+                ModeState::takeoff(height_m)
+            }
+            FlightMode::Position => ModeState::Position,
+            FlightMode::Hold => ModeState::Hold,
+            FlightMode::Land => ModeState::Land,
+        };
+        if mode == self.mode() && mode != FlightMode::Return {
+            // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
+            return CommandOutcome::ACCEPTED;
+        }
+        self.change_mode(state, Entry::Fresh, None);
+        CommandOutcome::ACCEPTED
+    }
+
+    pub(super) fn reposition(
+        &mut self,
+        speed_mps: Option<f64>,
+        yaw_ned_rad: Option<f64>,
+        target: GlobalTarget,
+    ) -> CommandOutcome {
+        if !self.airborne() {
+            return CommandOutcome::rejected("Reposition rejected: not flying");
+        }
+        // NaN coordinates keep the current position (where the vehicle can stop), as PX4 does;
+        // all NaN is QGC's "pause": stop here.
+        let base_nwu = self.refgen.braking_point();
+        let base = frames::ned_to_geodetic(&self.home, frames::nwu_to_ned(base_nwu));
+        let alt_amsl = match (target.alt_m, target.alt_ref) {
+            (Some(a), AltitudeRef::Amsl) => a,
+            (Some(a), AltitudeRef::Home) => self.home.alt_amsl_m + a,
+            (None, _) => base.alt_amsl_m,
+        };
+        let goal = Geodetic {
+            lat_deg: target.lat_deg.unwrap_or(base.lat_deg),
+            lon_deg: target.lon_deg.unwrap_or(base.lon_deg),
+            alt_amsl_m: alt_amsl,
+        };
+        let goal_nwu = frames::ned_to_nwu(frames::geodetic_to_ned(&self.home, &goal));
+        if !goal_nwu.iter().all(|c| c.is_finite()) || goal_nwu.xy().norm() > MAX_RANGE_M {
+            return CommandOutcome::denied("Reposition denied: target out of range");
+        }
+        if goal_nwu.z > MAX_HEIGHT_ABOVE_HOME_M {
+            return CommandOutcome::denied("Reposition denied: altitude over 500 m above home");
+        }
+        if goal_nwu.z < 0.0 {
+            return CommandOutcome::denied("Reposition denied: altitude below home (the ground)");
+        }
+        if let Some(s) = speed_mps
+            && s > 0.0
+        {
+            self.speed_xy_override_mps = Some(s);
+        }
+        // Hold at the target set here (not at a braking point).
+        self.change_mode(ModeState::Hold, Entry::KeepTarget, None);
+        self.refgen
+            .set_position_target(Vector3::new(goal_nwu.x, goal_nwu.y, goal_nwu.z.max(0.0)));
+        if let Some(y) = yaw_ned_rad {
+            self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
+        }
+        CommandOutcome::ACCEPTED
+    }
+
+    pub(super) fn change_speed(
+        &mut self,
+        kind: SpeedKind,
+        speed_mps: Option<f64>,
+        params: &ParamTable,
+    ) -> CommandOutcome {
+        let Some(s) = speed_mps else {
+            return CommandOutcome::ACCEPTED;
+        };
+        let value = if s > 0.0 {
+            Some(s)
+        } else if (s + 1.0).abs() < 1e-6 {
+            return CommandOutcome::ACCEPTED;
+        } else {
+            None
+        };
+        match kind {
+            SpeedKind::Air | SpeedKind::Ground => {
+                self.speed_xy_override_mps = value.map(|v| v.min(params.f(Param::MpcXyVelMax)));
+            }
+            SpeedKind::Climb => self.climb_override_mps = value,
+            SpeedKind::Descent => self.descent_override_mps = value,
+        }
+        CommandOutcome::ACCEPTED
+    }
+
+    pub(super) fn inject_failure(
+        &mut self,
+        unit: u16,
+        failure_type: u16,
+        instance: i32,
+        params: &ParamTable,
+    ) -> CommandOutcome {
+        if unit != FAILURE_UNIT_MOTOR
+            || !(failure_type == FAILURE_TYPE_OK || failure_type == FAILURE_TYPE_OFF)
+        {
+            return CommandOutcome::unsupported(
+                "Failure injection: only MOTOR OFF/OK is simulated",
+            );
+        }
+        // The gate stops new failures; clearing one (OK) is always allowed, so a failure
+        // injected before SYS_FAILURE_EN was turned off can still be undone.
+        if params.i(Param::SysFailureEn) == 0 && failure_type == FAILURE_TYPE_OFF {
+            return CommandOutcome::denied("Failure injection disabled (SYS_FAILURE_EN=0)");
+        }
+        if !(0..=4).contains(&instance) {
+            return CommandOutcome::denied(
+                "Failure injection: motor instance must be 0 (all) or 1..4",
+            );
+        }
+        let failed = failure_type == FAILURE_TYPE_OFF;
+        for (i, slot) in self.motor_failed.iter_mut().enumerate() {
+            if instance == 0 || instance as usize == i + 1 {
+                *slot = failed;
+            }
+        }
+        self.events.push(AutopilotEvent::RotorsChanged);
+        self.say(
+            Severity::Warning,
+            if failed {
+                "Failure injected: motor off"
+            } else {
+                "Failure cleared: motor ok"
+            },
+        );
+        CommandOutcome::ACCEPTED
+    }
+}

@@ -1,0 +1,230 @@
+//! What each mode does in the air: the target it sets on entry, its reference limits, whether
+//! it wants to leave the ground, and its step (Takeoff's completion, Return's phases, the
+//! landing descent, the offboard stream's loss, the mission's setpoints).
+
+use nalgebra::Vector3;
+
+use super::{
+    Autopilot, DriveRequest, LAND_SLOW_HEIGHT_M, LIFTOFF_CLEARANCE_M, TAKEOFF_DONE_TOLERANCE_M,
+    VehicleView,
+};
+use crate::autopilot::events::{AutopilotEvent, Severity};
+use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
+use crate::autopilot::mode_state::{Entry, ModeState, ReturnPhase};
+use crate::autopilot::params::{Param, ParamTable};
+use crate::control::reference::ReferenceLimits;
+use crate::frames;
+
+impl Autopilot {
+    /// Set the reference target for the current mode, on entering it in the air.
+    fn enter_mode_airborne(&mut self, params: &ParamTable) {
+        match *self.mode.state() {
+            ModeState::Position | ModeState::Hold => self.refgen.brake(),
+            ModeState::Mission(_) | ModeState::Land => {}
+            ModeState::Takeoff(t) => {
+                let here = self.refgen.braking_point();
+                self.refgen
+                    .set_position_target(Vector3::new(here.x, here.y, t.height_m));
+            }
+            ModeState::Return(_) => {
+                if let Some(r) = self.mode.return_mut() {
+                    r.phase = ReturnPhase::Climb;
+                }
+                let here = self.refgen.braking_point();
+                let z = here.z.max(params.f(Param::RtlReturnAlt));
+                self.refgen
+                    .set_position_target(Vector3::new(here.x, here.y, z));
+            }
+            ModeState::Offboard => {
+                if let Some(o) = self.offboard.last() {
+                    o.apply(&mut self.refgen);
+                }
+            }
+        }
+    }
+
+    /// Reference limits for the current mode.
+    pub(super) fn limits(&self, params: &ParamTable) -> ReferenceLimits {
+        let vmax = params.f(Param::MpcXyVelMax);
+        let auto_xy = self
+            .speed_xy_override_mps
+            .unwrap_or(params.f(Param::MpcXyCruise))
+            .min(vmax);
+        let up_max = params.f(Param::MpcZVelMaxUp);
+        let dn_max = params.f(Param::MpcZVelMaxDn);
+        let (vel_xy, vel_up) = match self.mode.state() {
+            ModeState::Offboard => (vmax, up_max),
+            ModeState::Mission(m) => (
+                m.setpoint
+                    .map(|sp| sp.speed_mps)
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .unwrap_or(auto_xy)
+                    .min(vmax),
+                up_max,
+            ),
+            ModeState::Takeoff(_) => (auto_xy, params.f(Param::MpcTkoSpeed).min(up_max)),
+            _ => (
+                auto_xy,
+                self.climb_override_mps.unwrap_or(up_max).min(up_max),
+            ),
+        };
+        ReferenceLimits {
+            vel_xy_mps: vel_xy,
+            vel_up_mps: vel_up,
+            vel_down_mps: self.descent_override_mps.unwrap_or(dn_max).min(dn_max),
+            acc_xy_mps2: params.f(Param::MpcAccHor),
+            acc_up_mps2: params.f(Param::MpcAccUpMax),
+            acc_down_mps2: params.f(Param::MpcAccDownMax),
+            jerk_mps3: params.f(Param::MpcJerkAuto),
+            yaw_rate_radps: params.f(Param::MpcYawrautoMax).to_radians(),
+        }
+    }
+
+    /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
+    /// setpoint that lifts off ([`super::offboard::OffboardTarget::wants_takeoff`]).
+    pub(super) fn wants_takeoff(&self) -> bool {
+        match self.mode.state() {
+            ModeState::Takeoff(_) => true,
+            ModeState::Mission(m) => m
+                .setpoint
+                .is_some_and(|sp| sp.kind == SetpointKind::Takeoff),
+            ModeState::Offboard => self.offboard.wants_takeoff(),
+            _ => false,
+        }
+    }
+
+    pub(super) fn step_airborne(
+        &mut self,
+        view: &VehicleView,
+        params: &ParamTable,
+        dt_s: f64,
+    ) -> DriveRequest {
+        if self.mode.take_entry() {
+            self.enter_mode_airborne(params);
+        }
+        match *self.mode.state() {
+            ModeState::Takeoff(_) => {
+                if self.refgen.settled() {
+                    // The reference is there; say what the vehicle did.
+                    let short_m = self.refgen.current().pos_m.z - view.pos_m.z;
+                    if short_m.abs() <= TAKEOFF_DONE_TOLERANCE_M {
+                        self.change_mode(
+                            ModeState::Hold,
+                            Entry::KeepTarget,
+                            Some((Severity::Info, "Takeoff complete: holding")),
+                        );
+                    } else if view.on_ground || view.pos_m.z < LIFTOFF_CLEARANCE_M {
+                        self.change_mode(
+                            ModeState::Land,
+                            Entry::Fresh,
+                            Some((
+                                Severity::Warning,
+                                "Takeoff failed: the vehicle did not lift off (a rotor failed?); landing",
+                            )),
+                        );
+                    } else {
+                        self.change_mode(
+                            ModeState::Hold,
+                            Entry::KeepTarget,
+                            Some((
+                                Severity::Warning,
+                                "Takeoff: the vehicle is short of the takeoff height; holding",
+                            )),
+                        );
+                    }
+                }
+            }
+            ModeState::Land => self.descend(view, params),
+            ModeState::Return(r) => match r.phase {
+                ReturnPhase::Climb => {
+                    if self.refgen.settled() {
+                        if let Some(r) = self.mode.return_mut() {
+                            r.phase = ReturnPhase::Cruise;
+                        }
+                        let z = self.refgen.current().pos_m.z;
+                        self.refgen.set_position_target(Vector3::new(0.0, 0.0, z));
+                    }
+                }
+                ReturnPhase::Cruise => {
+                    if self.refgen.settled() {
+                        if let Some(r) = self.mode.return_mut() {
+                            r.phase = ReturnPhase::Descend;
+                        }
+                        self.say(Severity::Info, "Return: landing at home");
+                    }
+                }
+                ReturnPhase::Descend => self.descend(view, params),
+            },
+            ModeState::Offboard => {
+                if !self
+                    .offboard
+                    .fresh(view.time_us, params.f(Param::ComOfLossT))
+                {
+                    self.refgen.brake();
+                    self.change_mode(
+                        ModeState::Hold,
+                        Entry::KeepTarget,
+                        Some((Severity::Warning, "Offboard setpoints lost: Hold")),
+                    );
+                }
+            }
+            ModeState::Mission(m) => {
+                if let Some(sp) = m.setpoint {
+                    let target = frames::ned_to_nwu(sp.pos_ned_m);
+                    if sp.kind == SetpointKind::Land {
+                        self.descend(view, params);
+                    } else {
+                        self.refgen.set_position_target(Vector3::new(
+                            target.x,
+                            target.y,
+                            target.z.max(0.0),
+                        ));
+                    }
+                    if sp.yaw_ned_rad.is_finite() {
+                        self.refgen
+                            .set_yaw_target(frames::yaw_ned_to_paper(sp.yaw_ned_rad));
+                    }
+                }
+            }
+            ModeState::Position | ModeState::Hold => {}
+        }
+        // One land detector for every mode.
+        if self.detect_landing(view) {
+            return DriveRequest::Idle;
+        }
+        DriveRequest::Closed(self.refgen.step(dt_s))
+    }
+
+    /// Advance the mission executor and act on its events.
+    pub(super) fn step_mission(&mut self, view: &VehicleView) {
+        let snapshot = VehicleSnapshot {
+            pos_ned_m: frames::nwu_to_ned(view.pos_m),
+            yaw_ned_rad: frames::yaw_paper_to_ned(view.yaw_rad),
+            landed: !self.airborne(),
+        };
+        let setpoint = self.mission.update(view.time_us, &snapshot);
+        if let Some(m) = self.mode.mission_mut() {
+            m.setpoint = setpoint;
+        }
+        for e in self.mission.take_events() {
+            if let ExecEvent::Completed(end) = e {
+                self.say(Severity::Info, "Mission complete");
+                if end == EndAction::Hold {
+                    self.change_mode(ModeState::Hold, Entry::Fresh, None);
+                }
+            }
+            self.events.push(AutopilotEvent::Mission(e));
+        }
+    }
+
+    /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,
+    /// MPC_LAND_SPEED for the last [`LAND_SLOW_HEIGHT_M`]; the land detector ends it.
+    fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
+        let v = if view.pos_m.z > LAND_SLOW_HEIGHT_M {
+            params.f(Param::MpcZVelMaxDn)
+        } else {
+            params.f(Param::MpcLandSpeed)
+        };
+        self.refgen.set_velocity_target(Vector3::new(0.0, 0.0, -v));
+    }
+}

@@ -1,0 +1,727 @@
+//! The autopilot's time line, scripted: a vehicle that tracks the reference perfectly.
+
+use nalgebra::Vector3;
+
+use super::*;
+use crate::autopilot::command::{
+    AltitudeRef, CommandResult, FAILURE_TYPE_OFF, FAILURE_TYPE_OK, FAILURE_UNIT_MOTOR,
+    GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, OffboardFrame, OffboardSetpoint,
+};
+use crate::autopilot::mission_exec::MissionRunState;
+
+const DT: f64 = 0.001;
+
+/// A vehicle that tracks the reference perfectly and rests on the ground: enough to script
+/// the autopilot's time line.
+struct Script {
+    ap: Autopilot,
+    params: ParamTable,
+    view: VehicleView,
+}
+
+impl Script {
+    fn new() -> Self {
+        Script {
+            ap: Autopilot::new(Geodetic::default()),
+            params: ParamTable::new(),
+            view: VehicleView {
+                hover_thrust_n: 10.0,
+                on_ground: true,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn cmd(&mut self, c: VehicleCommand) -> CommandResult {
+        self.ap.handle(c, &self.view, &self.params).result
+    }
+
+    /// Drain the autopilot's events.
+    fn events(&mut self) -> Vec<AutopilotEvent> {
+        std::iter::from_fn(|| self.ap.pop_event()).collect()
+    }
+
+    /// Drain the autopilot's events, keeping the texts.
+    fn texts(&mut self) -> Vec<&'static str> {
+        self.events()
+            .into_iter()
+            .filter_map(|e| match e {
+                AutopilotEvent::Text { text, .. } => Some(text),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn run(&mut self, seconds: f64) -> DriveRequest {
+        let mut last = DriveRequest::Idle;
+        for _ in 0..(seconds / DT).round() as usize {
+            self.view.time_us += 1000;
+            last = self.ap.step(&self.view, &self.params, DT);
+            if let DriveRequest::Open(u) = last {
+                // A point mass on the ground: it lifts once thrust exceeds hover.
+                let acc = 9.81 * (u[0] / self.view.hover_thrust_n - 1.0);
+                if acc > 0.0 || !self.view.on_ground {
+                    self.view.vel_mps.z += acc * DT;
+                    self.view.pos_m.z = (self.view.pos_m.z + self.view.vel_mps.z * DT).max(0.0);
+                    self.view.on_ground = self.view.pos_m.z <= 0.0;
+                }
+            }
+            if let DriveRequest::Closed(r) = last {
+                self.view.pos_m = Vector3::new(r.pos_m.x, r.pos_m.y, r.pos_m.z.max(0.0));
+                self.view.vel_mps = if r.pos_m.z <= 0.0 {
+                    Vector3::zeros()
+                } else {
+                    r.vel_mps
+                };
+                self.view.on_ground = r.pos_m.z <= 0.0;
+            }
+        }
+        last
+    }
+}
+
+#[test]
+fn takeoff_while_disarmed_then_arm_spools_engages_climbs_and_holds() {
+    let mut s = Script::new();
+    s.params.set(Param::MisTakeoffAlt, 10.0).ok();
+    assert_eq!(
+        s.cmd(VehicleCommand::Takeoff {
+            alt_m: None,
+            yaw_ned_rad: None
+        }),
+        CommandResult::Accepted
+    );
+    assert_eq!(s.ap.mode(), FlightMode::Takeoff);
+    assert_eq!(s.run(0.5), DriveRequest::Idle, "disarmed: rotors idle");
+    assert_eq!(
+        s.cmd(VehicleCommand::ArmDisarm {
+            arm: true,
+            force: false
+        }),
+        CommandResult::Accepted
+    );
+    match s.run(0.5) {
+        DriveRequest::Open(u) => assert!((u[0] - 5.0).abs() < 0.1, "half spooled: {u:?}"),
+        other => panic!("expected spool, got {other:?}"),
+    }
+    assert_eq!(s.ap.landed_state(), LandedState::Takeoff);
+    // Past hover thrust the vehicle lifts; still open loop until 5 cm clear of the ground.
+    assert!(
+        matches!(s.run(0.6), DriveRequest::Open(_)),
+        "engaged before lift-off"
+    );
+    assert!(
+        s.view.pos_m.z > 0.0 && s.view.pos_m.z < 0.05,
+        "{:?}",
+        s.view.pos_m
+    );
+    assert!(matches!(s.run(0.3), DriveRequest::Closed(_)));
+    assert!(s.ap.airborne());
+    s.run(15.0);
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+    assert_eq!(s.ap.landed_state(), LandedState::InAir);
+    assert!((s.view.pos_m.z - 10.0).abs() < 0.03, "{:?}", s.view.pos_m);
+    // Disarm in flight is refused unless forced.
+    assert_eq!(
+        s.cmd(VehicleCommand::ArmDisarm {
+            arm: false,
+            force: false
+        }),
+        CommandResult::Denied
+    );
+    assert!(s.ap.armed());
+}
+
+#[test]
+fn land_detects_the_ground_and_disarms_after_com_disarm_land() {
+    let mut s = Script::new();
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(488.0 + 4.0),
+        yaw_ned_rad: None,
+    });
+    s.run(12.0);
+    assert!(
+        (s.view.pos_m.z - 4.0).abs() < 0.03,
+        "AMSL param 7 read as 4 m: {:?}",
+        s.view.pos_m
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::Land { yaw_ned_rad: None }),
+        CommandResult::Accepted
+    );
+    s.run(1.0);
+    assert_eq!(s.ap.landed_state(), LandedState::Landing);
+    s.run(10.0);
+    assert_eq!(s.ap.landed_state(), LandedState::OnGround);
+    assert!(!s.ap.armed(), "auto-disarmed");
+    let texts = s.texts();
+    assert!(
+        texts.contains(&"Landing detected") && texts.contains(&"Landed: disarmed"),
+        "{texts:?}"
+    );
+}
+
+#[test]
+fn reposition_goes_to_the_global_target_keeping_nan_components() {
+    let mut s = Script::new();
+    assert_eq!(
+        s.cmd(VehicleCommand::Reposition {
+            speed_mps: None,
+            yaw_ned_rad: None,
+            target: GlobalTarget {
+                lat_deg: None,
+                lon_deg: None,
+                alt_m: Some(5.0),
+                alt_ref: AltitudeRef::Home
+            }
+        }),
+        CommandResult::TemporarilyRejected,
+        "not flying"
+    );
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(5.0),
+        yaw_ned_rad: None,
+    });
+    s.run(10.0);
+    let home = Geodetic::default();
+    let goal = frames::ned_to_geodetic(&home, Vector3::new(20.0, -10.0, 0.0));
+    let r = s.cmd(VehicleCommand::Reposition {
+        speed_mps: Some(4.0),
+        yaw_ned_rad: None,
+        target: GlobalTarget {
+            lat_deg: Some(goal.lat_deg),
+            lon_deg: Some(goal.lon_deg),
+            alt_m: None,
+            alt_ref: AltitudeRef::Amsl,
+        },
+    });
+    assert_eq!(r, CommandResult::Accepted);
+    s.run(15.0);
+    // NED (20, -10) is NWU (20, 10); the altitude was kept.
+    assert!(
+        (s.view.pos_m - Vector3::new(20.0, 10.0, 5.0)).norm() < 0.05,
+        "{:?}",
+        s.view.pos_m
+    );
+}
+
+#[test]
+fn targets_over_the_ceiling_or_under_the_ground_are_denied_with_a_reason() {
+    let mut s = Script::new();
+    let home = Geodetic::default();
+    let outcome = |s: &mut Script, c| s.ap.handle(c, &s.view, &s.params);
+    let takeoff = |alt_m| VehicleCommand::Takeoff {
+        alt_m: Some(alt_m),
+        yaw_ned_rad: None,
+    };
+    // param 7 is AMSL: 1e7 m and home + 501 m are refused, home + 499 m is not.
+    let o = outcome(&mut s, takeoff(1e7));
+    assert_eq!(
+        (o.result, o.reason),
+        (
+            CommandResult::Denied,
+            Some("Takeoff denied: altitude over 500 m above home")
+        )
+    );
+    assert_eq!(
+        s.cmd(takeoff(home.alt_amsl_m + 501.0)),
+        CommandResult::Denied
+    );
+    assert_eq!(
+        s.cmd(takeoff(home.alt_amsl_m + 499.0)),
+        CommandResult::Accepted
+    );
+    assert_eq!(
+        s.cmd(takeoff(home.alt_amsl_m + 5.0)),
+        CommandResult::Accepted
+    );
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    s.run(10.0);
+    let to = |alt_m| VehicleCommand::Reposition {
+        speed_mps: None,
+        yaw_ned_rad: None,
+        target: GlobalTarget {
+            lat_deg: None,
+            lon_deg: None,
+            alt_m: Some(alt_m),
+            alt_ref: AltitudeRef::Home,
+        },
+    };
+    let o = outcome(&mut s, to(MAX_HEIGHT_ABOVE_HOME_M + 1.0));
+    assert_eq!(
+        (o.result, o.reason),
+        (
+            CommandResult::Denied,
+            Some("Reposition denied: altitude over 500 m above home")
+        )
+    );
+    let o = outcome(&mut s, to(-1.0));
+    assert_eq!(
+        (o.result, o.reason),
+        (
+            CommandResult::Denied,
+            Some("Reposition denied: altitude below home (the ground)")
+        )
+    );
+    assert_eq!(s.cmd(to(8.0)), CommandResult::Accepted);
+    s.run(10.0);
+    assert!((s.view.pos_m.z - 8.0).abs() < 0.05, "{:?}", s.view.pos_m);
+}
+
+#[test]
+fn an_offboard_setpoint_out_of_range_is_refused_with_a_text_once_a_second() {
+    let mut s = Script::new();
+    let high = OffboardSetpoint {
+        frame: OffboardFrame::LocalNed,
+        position: Some(Vector3::new(0.0, 0.0, -(MAX_HEIGHT_ABOVE_HOME_M + 1.0))),
+        velocity_ned_mps: None,
+        yaw_ned_rad: None,
+        yaw_rate_ned_radps: None,
+    };
+    let far = OffboardSetpoint {
+        position: Some(Vector3::new(MAX_RANGE_M, 1.0, -5.0)),
+        ..high
+    };
+    let mut texts = Vec::new();
+    for k in 0..40 {
+        // 20 Hz for 2 s; one text per second.
+        let sp = if k % 2 == 0 { high } else { far };
+        assert_eq!(s.cmd(VehicleCommand::Offboard(sp)), CommandResult::Denied);
+        s.run(0.05);
+        texts.extend(s.texts());
+    }
+    assert_eq!(
+        texts,
+        [
+            "Offboard setpoint refused: over 500 m above home",
+            "Offboard setpoint refused: over 500 m above home"
+        ]
+    );
+    // Refused setpoints are no stream: Offboard cannot engage on them.
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+        CommandResult::Denied
+    );
+    let ok = OffboardSetpoint {
+        position: Some(Vector3::new(
+            f64::NAN,
+            f64::NAN,
+            -(MAX_HEIGHT_ABOVE_HOME_M - 1.0),
+        )),
+        ..high
+    };
+    assert_eq!(s.cmd(VehicleCommand::Offboard(ok)), CommandResult::Accepted);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+        CommandResult::Accepted
+    );
+}
+
+#[test]
+fn offboard_needs_a_fresh_setpoint_and_falls_back_to_hold() {
+    let mut s = Script::new();
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+        CommandResult::Denied
+    );
+    let sp = OffboardSetpoint {
+        frame: OffboardFrame::LocalNed,
+        position: Some(Vector3::new(0.0, 0.0, -3.0)),
+        velocity_ned_mps: None,
+        yaw_ned_rad: None,
+        yaw_rate_ned_radps: None,
+    };
+    s.cmd(VehicleCommand::Offboard(sp));
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+        CommandResult::Accepted
+    );
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    for _ in 0..200 {
+        s.cmd(VehicleCommand::Offboard(sp));
+        s.run(0.05);
+    }
+    assert_eq!(s.ap.mode(), FlightMode::Offboard);
+    assert!(
+        (s.view.pos_m.z - 3.0).abs() < 0.05,
+        "offboard took off to 3 m: {:?}",
+        s.view.pos_m
+    );
+    s.run(1.2); // stream stops: COM_OF_LOSS_T = 1 s
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+}
+
+#[test]
+fn failure_injection_is_gated_and_limited_to_motors() {
+    let mut s = Script::new();
+    let inj = |t, i| VehicleCommand::InjectFailure {
+        unit: FAILURE_UNIT_MOTOR,
+        failure_type: t,
+        instance: i,
+    };
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 2)), CommandResult::Accepted);
+    assert_eq!(s.ap.motor_failed(), [false, true, false, false]);
+    assert!(s.events().contains(&AutopilotEvent::RotorsChanged));
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 0)), CommandResult::Accepted);
+    assert_eq!(s.ap.motor_failed(), [true; 4]);
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OK, 0)), CommandResult::Accepted);
+    assert_eq!(s.ap.motor_failed(), [false; 4]);
+    assert_eq!(s.cmd(inj(2, 1)), CommandResult::Unsupported, "STUCK");
+    assert_eq!(
+        s.cmd(VehicleCommand::InjectFailure {
+            unit: 4,
+            failure_type: 1,
+            instance: 0
+        }),
+        CommandResult::Unsupported,
+        "GPS"
+    );
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 5)), CommandResult::Denied);
+    // Disabled: no new failure, but one injected before can still be cleared.
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 3)), CommandResult::Accepted);
+    s.params.set(Param::SysFailureEn, 0.0).ok();
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 1)), CommandResult::Denied);
+    assert_eq!(s.ap.motor_failed(), [false, false, true, false]);
+    assert_eq!(s.cmd(inj(FAILURE_TYPE_OK, 3)), CommandResult::Accepted);
+    assert_eq!(s.ap.motor_failed(), [false; 4]);
+}
+
+#[test]
+fn armed_on_the_ground_without_takeoff_auto_disarms() {
+    let mut s = Script::new();
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    assert_eq!(
+        s.cmd(VehicleCommand::ArmDisarm {
+            arm: true,
+            force: false
+        }),
+        CommandResult::Accepted,
+        "idempotent"
+    );
+    s.run(9.9);
+    assert!(s.ap.armed());
+    s.run(0.2);
+    assert!(!s.ap.armed());
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 1, sub: 0 }),
+        CommandResult::Denied,
+        "MANUAL needs RC"
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::ReturnToLaunch),
+        CommandResult::Denied,
+        "not flying"
+    );
+}
+
+#[test]
+fn return_climbs_flies_home_lands_and_disarms() {
+    let mut s = Script::new();
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(5.0),
+        yaw_ned_rad: None,
+    });
+    s.run(8.0);
+    let home = Geodetic::default();
+    let away = frames::ned_to_geodetic(&home, Vector3::new(-30.0, 20.0, 0.0));
+    s.cmd(VehicleCommand::Reposition {
+        speed_mps: None,
+        yaw_ned_rad: None,
+        target: GlobalTarget {
+            lat_deg: Some(away.lat_deg),
+            lon_deg: Some(away.lon_deg),
+            alt_m: None,
+            alt_ref: AltitudeRef::Amsl,
+        },
+    });
+    s.run(15.0);
+    assert!(
+        (s.view.pos_m - Vector3::new(-30.0, -20.0, 5.0)).norm() < 0.05,
+        "{:?}",
+        s.view.pos_m
+    );
+    // QGC "pause": all NaN stops where it is.
+    let none = GlobalTarget {
+        lat_deg: None,
+        lon_deg: None,
+        alt_m: None,
+        alt_ref: AltitudeRef::Amsl,
+    };
+    assert_eq!(
+        s.cmd(VehicleCommand::Reposition {
+            speed_mps: None,
+            yaw_ned_rad: None,
+            target: none
+        }),
+        CommandResult::Accepted
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::ReturnToLaunch),
+        CommandResult::Accepted
+    );
+    assert_eq!(s.ap.mode(), FlightMode::Return);
+    let mut max_z: f64 = 0.0;
+    for _ in 0..600 {
+        s.run(0.1);
+        max_z = max_z.max(s.view.pos_m.z);
+    }
+    assert!(
+        (max_z - 30.0).abs() < 0.05,
+        "climbed to RTL_RETURN_ALT: {max_z}"
+    );
+    assert!(
+        s.view.pos_m.xy().norm() < 0.05 && s.view.pos_m.z.abs() < 1e-6,
+        "{:?}",
+        s.view.pos_m
+    );
+    assert!(!s.ap.armed());
+    assert_eq!(s.ap.landed_state(), LandedState::OnGround);
+}
+
+fn arm(s: &mut Script) {
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+}
+
+fn mode_changes(events: &[AutopilotEvent]) -> Vec<(FlightMode, FlightMode)> {
+    events
+        .iter()
+        .filter_map(|e| match *e {
+            AutopilotEvent::ModeChanged { from, to } => Some((from, to)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn velocity_setpoint(down_mps: f64) -> OffboardSetpoint {
+    OffboardSetpoint {
+        frame: OffboardFrame::LocalNed,
+        position: None,
+        velocity_ned_mps: Some(Vector3::new(0.0, 0.0, down_mps)),
+        yaw_ned_rad: None,
+        yaw_rate_ned_radps: None,
+    }
+}
+
+/// Every path that changes the mode (commands, the autopilot's own decisions) yields exactly
+/// one ModeChanged event, and a request that changes nothing yields none.
+#[test]
+fn every_mode_change_yields_exactly_one_heartbeat_event() {
+    use FlightMode::*;
+    let mut s = Script::new();
+    arm(&mut s);
+    assert_eq!(
+        s.events(),
+        [
+            AutopilotEvent::ArmedChanged { armed: true },
+            AutopilotEvent::Text {
+                severity: Severity::Info,
+                text: "Armed"
+            }
+        ]
+    );
+    let expect = |s: &mut Script, what: &str, want: &[(FlightMode, FlightMode)]| {
+        let got = mode_changes(&s.events());
+        assert_eq!(got, want, "{what}");
+    };
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(5.0),
+        yaw_ned_rad: None,
+    });
+    expect(&mut s, "takeoff", &[(Hold, Takeoff)]);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(6.0),
+        yaw_ned_rad: None,
+    });
+    expect(&mut s, "a second takeoff: new height, same mode", &[]);
+    s.run(10.0);
+    expect(&mut s, "takeoff complete", &[(Takeoff, Hold)]);
+    s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+    expect(&mut s, "SET_MODE Position", &[(Hold, Position)]);
+    s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+    expect(&mut s, "a resend", &[]);
+    let here = Geodetic::default();
+    s.cmd(VehicleCommand::Reposition {
+        speed_mps: None,
+        yaw_ned_rad: None,
+        target: GlobalTarget {
+            lat_deg: Some(here.lat_deg),
+            lon_deg: Some(here.lon_deg),
+            alt_m: None,
+            alt_ref: AltitudeRef::Amsl,
+        },
+    });
+    expect(&mut s, "reposition", &[(Position, Hold)]);
+    s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.0)));
+    s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 });
+    expect(&mut s, "offboard", &[(Hold, Offboard)]);
+    s.run(1.2);
+    expect(&mut s, "stream lost", &[(Offboard, Hold)]);
+    s.cmd(VehicleCommand::ReturnToLaunch);
+    expect(&mut s, "RTL", &[(Hold, Return)]);
+    s.cmd(VehicleCommand::ReturnToLaunch);
+    expect(&mut s, "RTL again restarts the climb, same mode", &[]);
+    s.cmd(VehicleCommand::Land { yaw_ned_rad: None });
+    expect(&mut s, "land", &[(Return, Land)]);
+    s.run(15.0);
+    let events = s.events();
+    assert!(
+        mode_changes(&events).is_empty(),
+        "landing is no mode change"
+    );
+    assert_eq!(
+        events.iter().filter(|e| e.wants_heartbeat()).count(),
+        2,
+        "landed, disarmed: {events:?}"
+    );
+    assert!(!s.ap.armed());
+}
+
+/// A mission being flown and replaced: the autopilot's own change to Hold, said once.
+#[test]
+fn a_mission_replaced_in_flight_holds_with_one_change_and_one_text() {
+    let mut s = Script::new();
+    let home = Geodetic::default();
+    let wp = |north_m: f64| {
+        let g = frames::ned_to_geodetic(&home, Vector3::new(north_m, 0.0, 0.0));
+        MissionItem {
+            command: 16,
+            frame: 3,
+            params: [0.0, 0.0, 0.0, f32::NAN],
+            x: (g.lat_deg * 1e7).round() as i32,
+            y: (g.lon_deg * 1e7).round() as i32,
+            z: 5.0,
+            autocontinue: 1,
+            current: 0,
+        }
+    };
+    s.ap.load_mission(&[wp(10.0), wp(20.0)], &s.params);
+    arm(&mut s);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Mission)),
+        CommandResult::Accepted
+    );
+    s.run(3.0);
+    assert!(s.ap.mission_setpoint().is_some());
+    s.events();
+    s.ap.load_mission(&[wp(5.0)], &s.params);
+    let events = s.events();
+    assert_eq!(
+        mode_changes(&events),
+        [(FlightMode::Mission, FlightMode::Hold)]
+    );
+    assert!(events.contains(&AutopilotEvent::Text {
+        severity: Severity::Warning,
+        text: "Mission replaced: holding"
+    }));
+    assert_eq!(s.ap.mission_setpoint(), None, "Mission's data went with it");
+    let (seq, state, in_mission) = s.ap.mission_progress();
+    assert_eq!(
+        (seq, state, in_mission),
+        (0, MissionRunState::NotStarted, false)
+    );
+}
+
+/// Offboard velocity setpoints bring the vehicle down: the land detector (not only Land
+/// mode's) sees the landing, and COM_DISARM_LAND disarms.
+#[test]
+fn offboard_descending_onto_the_ground_lands_and_disarms() {
+    let mut s = Script::new();
+    arm(&mut s);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(3.0),
+        yaw_ned_rad: None,
+    });
+    s.run(8.0);
+    assert!((s.view.pos_m.z - 3.0).abs() < 0.05, "{:?}", s.view.pos_m);
+    s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.5)));
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 6, sub: 0 }),
+        CommandResult::Accepted
+    );
+    s.events();
+    let mut landed_at = None;
+    for k in 0..240 {
+        // 20 Hz for 12 s.
+        s.cmd(VehicleCommand::Offboard(velocity_setpoint(0.5)));
+        s.run(0.05);
+        if landed_at.is_none() && s.ap.landed_state() == LandedState::OnGround {
+            landed_at = Some(k);
+        }
+    }
+    let texts = s.texts();
+    assert!(
+        texts.contains(&"Landing detected") && texts.contains(&"Landed: disarmed"),
+        "{texts:?}"
+    );
+    assert!(!s.ap.armed());
+    assert_eq!(s.ap.mode(), FlightMode::Offboard, "PX4 stays in Offboard");
+    // 3 m at 0.5 m/s: 6 s, plus about 2 s of the reference's jerk-limited start, then 0.3 s
+    // to detect.
+    let t = landed_at.map(|k| k as f64 * 0.05);
+    assert!(t.is_some_and(|t| (7.0..9.5).contains(&t)), "{t:?}");
+}
+
+/// Position / Hold at a setpoint on the ground rests there: no descending setpoint, no
+/// landing (as PX4). Asked to descend from there (Land), it lands at once.
+#[test]
+fn resting_on_the_ground_at_the_setpoint_is_no_landing_until_a_setpoint_descends() {
+    let mut s = Script::new();
+    arm(&mut s);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(3.0),
+        yaw_ned_rad: None,
+    });
+    s.run(8.0);
+    s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+    let ground = GlobalTarget {
+        lat_deg: None,
+        lon_deg: None,
+        alt_m: Some(0.0),
+        alt_ref: AltitudeRef::Home,
+    };
+    assert_eq!(
+        s.cmd(VehicleCommand::Reposition {
+            speed_mps: None,
+            yaw_ned_rad: None,
+            target: ground
+        }),
+        CommandResult::Accepted
+    );
+    s.run(15.0);
+    assert!(s.view.pos_m.z < 0.01, "{:?}", s.view.pos_m);
+    assert!(s.ap.armed() && s.ap.airborne(), "resting, not landed");
+    assert_eq!(s.ap.land_stage(), LandStage::Flying);
+    s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+    s.run(5.0);
+    assert!(s.ap.armed() && s.ap.airborne(), "Position too");
+    s.events();
+    s.cmd(VehicleCommand::Land { yaw_ned_rad: None });
+    // The descent's jerk-limited start takes about 1.3 s to pass 0.1 m/s, then 0.3 s.
+    s.run(2.5);
+    assert_eq!(s.ap.landed_state(), LandedState::OnGround);
+    assert!(s.texts().contains(&"Landing detected"));
+}
