@@ -1,13 +1,13 @@
-//! The autopilot's command handlers: arming, takeoff, mode requests, reposition, speed
-//! changes, failure injection. Each checks the command against the vehicle's state, answers
+//! The autopilot's commands: [`Autopilot::handle`] and one handler per command (arming,
+//! takeoff, mode requests, reposition, speed changes, failure injection). Each checks the command against the vehicle's state, answers
 //! with a [`CommandOutcome`] and changes modes only through `change_mode`.
 
 use nalgebra::Vector3;
 
-use super::Autopilot;
+use super::{Autopilot, VehicleView};
 use crate::autopilot::command::{
     AltitudeRef, CommandOutcome, FAILURE_TYPE_OFF, FAILURE_TYPE_OK, FAILURE_UNIT_MOTOR,
-    GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, SpeedKind,
+    GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, SpeedKind, VehicleCommand,
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mode::FlightMode;
@@ -16,6 +16,73 @@ use crate::autopilot::params::{Param, ParamTable};
 use crate::frames::{self, Geodetic};
 
 impl Autopilot {
+    /// Apply a command at time `view.time_us`.
+    pub fn handle(
+        &mut self,
+        cmd: VehicleCommand,
+        view: &VehicleView,
+        params: &ParamTable,
+    ) -> CommandOutcome {
+        self.view = *view;
+        match cmd {
+            VehicleCommand::ArmDisarm { arm, force } => self.arm_disarm(arm, force),
+            VehicleCommand::Takeoff { alt_m, yaw_ned_rad } => {
+                self.takeoff(alt_m, yaw_ned_rad, params)
+            }
+            VehicleCommand::Land { yaw_ned_rad } => {
+                if let Some(y) = yaw_ned_rad {
+                    self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
+                }
+                self.change_mode(ModeState::Land, Entry::Fresh, None);
+                CommandOutcome::ACCEPTED
+            }
+            VehicleCommand::ReturnToLaunch => self.request_mode(FlightMode::Return, params),
+            VehicleCommand::SetMode { main, sub } => match FlightMode::from_px4(main, sub) {
+                Some(m) => self.request_mode(m, params),
+                None => CommandOutcome::denied(FlightMode::refusal(main, sub)),
+            },
+            VehicleCommand::SetFlightMode(m) => self.request_mode(m, params),
+            VehicleCommand::Reposition {
+                speed_mps,
+                yaw_ned_rad,
+                target,
+            } => self.reposition(speed_mps, yaw_ned_rad, target),
+            VehicleCommand::ChangeSpeed { kind, speed_mps } => {
+                self.change_speed(kind, speed_mps, params)
+            }
+            VehicleCommand::InjectFailure {
+                unit,
+                failure_type,
+                instance,
+            } => self.inject_failure(unit, failure_type, instance, params),
+            VehicleCommand::Offboard(sp) => {
+                let now = self.now_us();
+                match self.offboard.receive(&sp, &self.view, &self.home, now) {
+                    Ok(target) => {
+                        if self.mode() == FlightMode::Offboard && self.airborne() {
+                            target.apply(&mut self.refgen);
+                        }
+                        CommandOutcome::ACCEPTED
+                    }
+                    Err(refusal) => {
+                        if refusal.announce {
+                            self.say(Severity::Warning, refusal.reason);
+                        }
+                        CommandOutcome::denied(refusal.reason)
+                    }
+                }
+            }
+            VehicleCommand::MissionStart { first_item } => {
+                if let Some(first) = first_item
+                    && !self.mission.start_at(first, &self.mission_snapshot())
+                {
+                    return CommandOutcome::denied("Mission start denied: no such item");
+                }
+                self.request_mode(FlightMode::Mission, params)
+            }
+        }
+    }
+
     pub(super) fn arm_disarm(&mut self, arm: bool, force: bool) -> CommandOutcome {
         if arm {
             if self.armed {

@@ -6,7 +6,7 @@
 //! parts with their own modules: the active mode and its data ([`super::mode_state`]), the land
 //! detector ([`super::land_detector`]), the offboard setpoint stream ([`super::offboard`]) and the
 //! event outbox ([`super::events`]). Every mode change goes through [`Autopilot::change_mode`].
-//! The command handlers are in `commands.rs`, what each mode does in flight in `flight.rs`.
+//! Commands are handled in `commands.rs`, what each mode does in flight in `flight.rs`.
 //!
 //! Pure: time, the measured vehicle state and the parameters are passed in; it never sees
 //! sockets, tokio, the wall clock or the simulation itself. Paper frame (NWU) inside; MAVLink
@@ -14,7 +14,6 @@
 
 use nalgebra::Vector3;
 
-use super::command::{CommandOutcome, VehicleCommand};
 use super::events::{AutopilotEvent, EventQueue, Severity};
 use super::land_detector::{LandDetector, LandInput, LandStage};
 use super::mode::{FlightMode, LandedState};
@@ -244,73 +243,6 @@ impl Autopilot {
                     since_us: self.now_us(),
                     landed: false,
                 };
-            }
-        }
-    }
-
-    /// Apply a command at time `view.time_us`.
-    pub fn handle(
-        &mut self,
-        cmd: VehicleCommand,
-        view: &VehicleView,
-        params: &ParamTable,
-    ) -> CommandOutcome {
-        self.view = *view;
-        match cmd {
-            VehicleCommand::ArmDisarm { arm, force } => self.arm_disarm(arm, force),
-            VehicleCommand::Takeoff { alt_m, yaw_ned_rad } => {
-                self.takeoff(alt_m, yaw_ned_rad, params)
-            }
-            VehicleCommand::Land { yaw_ned_rad } => {
-                if let Some(y) = yaw_ned_rad {
-                    self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
-                }
-                self.change_mode(ModeState::Land, Entry::Fresh, None);
-                CommandOutcome::ACCEPTED
-            }
-            VehicleCommand::ReturnToLaunch => self.request_mode(FlightMode::Return, params),
-            VehicleCommand::SetMode { main, sub } => match FlightMode::from_px4(main, sub) {
-                Some(m) => self.request_mode(m, params),
-                None => CommandOutcome::denied(FlightMode::refusal(main, sub)),
-            },
-            VehicleCommand::SetFlightMode(m) => self.request_mode(m, params),
-            VehicleCommand::Reposition {
-                speed_mps,
-                yaw_ned_rad,
-                target,
-            } => self.reposition(speed_mps, yaw_ned_rad, target),
-            VehicleCommand::ChangeSpeed { kind, speed_mps } => {
-                self.change_speed(kind, speed_mps, params)
-            }
-            VehicleCommand::InjectFailure {
-                unit,
-                failure_type,
-                instance,
-            } => self.inject_failure(unit, failure_type, instance, params),
-            VehicleCommand::Offboard(sp) => {
-                let now = self.now_us();
-                match self.offboard.receive(&sp, &self.view, &self.home, now) {
-                    Ok(target) => {
-                        if self.mode() == FlightMode::Offboard && self.airborne() {
-                            target.apply(&mut self.refgen);
-                        }
-                        CommandOutcome::ACCEPTED
-                    }
-                    Err(refusal) => {
-                        if refusal.announce {
-                            self.say(Severity::Warning, refusal.reason);
-                        }
-                        CommandOutcome::denied(refusal.reason)
-                    }
-                }
-            }
-            VehicleCommand::MissionStart { first_item } => {
-                if let Some(first) = first_item
-                    && !self.mission.start_at(first, &self.mission_snapshot())
-                {
-                    return CommandOutcome::denied("Mission start denied: no such item");
-                }
-                self.request_mode(FlightMode::Mission, params)
             }
         }
     }

@@ -6,6 +6,7 @@ use super::*;
 use crate::autopilot::command::{
     AltitudeRef, CommandResult, FAILURE_TYPE_OFF, FAILURE_TYPE_OK, FAILURE_UNIT_MOTOR,
     GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, OffboardFrame, OffboardSetpoint,
+    VehicleCommand,
 };
 use crate::autopilot::mission_exec::MissionRunState;
 
