@@ -4,7 +4,7 @@
 //! Owns the glue only: no sockets, no clock (vehicle time is the simulation's), no MAVLink wire
 //! format. The link reaches it through [`VehicleApi`]. What the autopilot tells the outside
 //! (texts, mode and arm changes, landing, mission progress) is drained from it in one place,
-//! [`Vehicle::drain_autopilot`], and handed on through [`Vehicle::take_events`].
+//! `Vehicle::drain_autopilot`, and handed on through [`Vehicle::take_events`].
 
 use nalgebra::Vector3;
 

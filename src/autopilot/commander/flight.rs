@@ -81,7 +81,7 @@ impl Autopilot {
     }
 
     /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
-    /// setpoint that lifts off ([`super::offboard::OffboardTarget::wants_takeoff`]).
+    /// setpoint that lifts off ([`crate::autopilot::offboard::OffboardTarget::wants_takeoff`]).
     pub(super) fn wants_takeoff(&self) -> bool {
         match self.mode.state() {
             ModeState::Takeoff(_) => true,

@@ -5,7 +5,7 @@
 //! the reference generator, speed overrides, home, the loaded mission) and orchestrates the
 //! parts with their own modules: the active mode and its data ([`super::mode_state`]), the land
 //! detector ([`super::land_detector`]), the offboard setpoint stream ([`super::offboard`]) and the
-//! event outbox ([`super::events`]). Every mode change goes through [`Autopilot::change_mode`].
+//! event outbox ([`super::events`]). Every mode change goes through `Autopilot::change_mode`.
 //! Commands are handled in `commands.rs`, what each mode does in flight in `flight.rs`.
 //!
 //! Pure: time, the measured vehicle state and the parameters are passed in; it never sees
