@@ -39,8 +39,8 @@ enum Command {
 struct SimArgs {
     /// Scenario file (TOML), e.g. mission/paper/scenario1.toml.
     scenario: PathBuf,
-    /// Controller: chadc-sat, chadc-sign, smc or dofl (default: the scenario's).
-    #[arg(long, value_parser = parse_controller)]
+    /// Controller (default: the scenario's).
+    #[arg(long, value_parser = controller_arg())]
     controller: Option<ControllerKind>,
     /// Seed of every random source (default: the scenario's).
     #[arg(long)]
@@ -76,10 +76,11 @@ struct BenchArgs {
     json: bool,
 }
 
-fn parse_controller(s: &str) -> Result<ControllerKind, String> {
-    ControllerKind::from_name(s).ok_or_else(|| {
-        format!("unknown controller '{s}': expected chadc-sat, chadc-sign, smc or dofl")
-    })
+/// `--controller`: a law's name from the list of laws (`--help` shows them).
+fn controller_arg() -> impl clap::builder::TypedValueParser<Value = ControllerKind> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(ControllerKind::NAMES)
+        .try_map(|s| s.parse::<ControllerKind>())
 }
 
 fn progress_bar(len: u64, msg: &str) -> indicatif::ProgressBar {

@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 use crate::config::{ConfigError, Scenario};
 use crate::control::observer::N_DIST;
 use crate::control::{
-    Chadc, ControlDiagnostics, ControlError, ControlInputs, Controller, ControllerConfig,
+    self, ControlDiagnostics, ControlError, ControlInputs, Controller, ControllerConfig,
     ControllerKind, Reference,
 };
 use crate::disturbance::{DragConfig, FailureSchedule, MeanWind, TurbulenceConfig, VonKarman};
@@ -119,8 +119,8 @@ impl Sim {
             .turbulence
             .enabled
             .then(|| VonKarman::new(&scenario.turbulence, scenario.turbulence_seed()));
-        let mut controller: Box<dyn Controller + Send> =
-            Box::new(Chadc::new(&scenario.controller, &params));
+        let mut controller =
+            control::build(scenario.controller.kind, &scenario.controller, &params);
         controller.reset(&state, u1, init.u1_dot_nps);
         let reference = Reference::hold(
             Vector3::from(scenario.reference.pos_m),
@@ -302,21 +302,16 @@ impl Sim {
 
     /// Replace the controller configuration (kind and gains). If that changes the law in force
     /// (its kind, gains, switching or limits), the new law takes over at once, engaged from the
-    /// current thrust with a fresh observer; a change to the other law's gains only is stored.
+    /// current thrust with a fresh observer; a change to the other laws' gains only is stored.
     pub fn set_controller_config(&mut self, cfg: ControllerConfig) -> Result<(), String> {
         cfg.validate()?;
-        let old = self.controller_cfg;
         self.controller_cfg = cfg;
-        if cfg.kind == old.kind
-            && cfg.law() == old.law()
-            && cfg.min_thrust_n == old.min_thrust_n
-            && cfg.max_roll_rad == old.max_roll_rad
-        {
+        if cfg.kind == self.controller.kind() && self.controller.same_law(&cfg) {
             return Ok(());
         }
-        let mut c = Chadc::new(&cfg, &self.params);
+        let mut c = control::build(cfg.kind, &cfg, &self.params);
         c.reset(&self.state, self.last_u[0].max(cfg.min_thrust_n), 0.0);
-        self.controller = Box::new(c);
+        self.controller = c;
         Ok(())
     }
 

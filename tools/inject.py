@@ -21,7 +21,7 @@ parameters written:
   SIM_WIND_N, SIM_WIND_E, SIM_WIND_D (REAL32, m/s: the mean wind velocity in NED, where the air moves),
   SIM_WIND_RAMP (REAL32, s, 0 = step), SIM_TURB_EN (INT32 0/1), SIM_TURB_W20 (REAL32, m/s),
   SIM_TURB_SEED (INT32), SIM_DRAG_EN (INT32 0/1), SIM_MOT1_EFF..SIM_MOT4_EFF (REAL32, 0..1),
-  CTL_TYPE (INT32: 0 chadc-sat, 1 chadc-sign, 2 smc, 3 dofl).
+  CTL_TYPE (INT32: the law, by the names `controller` offers).
 
 connection:
   By default this listens where a ground station listens, udpin:127.0.0.1:14550 (the vehicle's GCS

@@ -15,6 +15,7 @@ pub mod command;
 pub mod commander;
 pub mod config;
 pub mod events;
+pub mod gain_table;
 pub mod land_detector;
 pub mod mission_exec;
 pub mod mode;

@@ -7,6 +7,8 @@
 
 use thiserror::Error;
 
+use crate::control::ControllerKind;
+
 /// A parameter value with its MAVLink type.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ParamValue {
@@ -88,7 +90,7 @@ pub enum ParamError {
 }
 
 macro_rules! param_table {
-    ($( $variant:ident => $name:literal, $kind:ident, $default:expr, $min:expr, $max:expr, $unit:literal, $ro:literal, $desc:literal; )*) => {
+    ($( $variant:ident => $name:literal, $kind:ident, $default:expr, $min:expr, $max:expr, $unit:literal, $ro:literal, $desc:expr; )*) => {
         /// Typed handle of every parameter; the discriminant is the wire `param_index`.
         #[derive(Debug, Clone, Copy, PartialEq, Eq)]
         #[repr(usize)]
@@ -107,7 +109,7 @@ macro_rules! param_table {
 }
 
 param_table! {
-    CtlType => "CTL_TYPE", Int, 0, 0, 3, "", false, "Control law: 0 CHADC-sat, 1 CHADC-sign, 2 SMC, 3 DOFL (switchable in flight)";
+    CtlType => "CTL_TYPE", Int, 0, 0, ControllerKind::CTL_TYPE_MAX, "", false, crate::control::ctl_type_description!();
     CtlCH => "CTL_C_H", Real, 40.0, 0.0, 1000.0, "1/s", false, "Heading sliding surface slope c_h (Eq. 38); CTL_C_H..CTL_LD5 set the CHADC/SMC gains, DOFL_* the DOFL ones; a change to the law in force re-engages it with a fresh observer";
     CtlKH => "CTL_K_H", Real, 2.0, 0.0, 1000.0, "1/s", false, "Heading reaching gain k_h (Eq. 43)";
     CtlKHs => "CTL_K_HS", Real, 5.0, 0.0, 1000.0, "", false, "Heading switching gain k_hs (Eq. 43)";

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use super::jacobians::JacobianPoint;
 use super::observer::{N_DIST, Observer};
 use super::{
-    ControlDiagnostics, ControlError, ControlInputs, Controller, ControllerKind, Reference,
+    ControlDiagnostics, ControlError, ControlInputs, Controller, ControllerConfig, ControllerKind,
+    Reference,
 };
 use crate::plant::{PlantParams, PlantState};
 
@@ -103,82 +104,42 @@ impl Gains {
     }
 }
 
-/// Controller configuration: the active law and the gains of each.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
-    /// The law flying the vehicle.
-    pub kind: ControllerKind,
-    /// Gains of CHADC (sat and sign) and of SMC (which uses them with every estimate zero).
-    pub chadc: Gains,
-    /// Gains of DOFL.
-    pub dofl: Gains,
-    /// Boundary layer `phi` of `sat(S / phi)` on both surfaces (DESIGN.md 2.5).
-    pub boundary_layer: f64,
-    /// Below this thrust (N) `J_p J_a` counts as singular (Eq. 55) and the law refuses.
+/// What one CHADC-family law reads of a [`ControllerConfig`]: its gains, its switching
+/// function, whether it uses the observer, and the singularity limits of Eq. 55.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChadcSettings {
+    pub gains: Gains,
+    pub switching: Switching,
+    /// SMC: every estimate forced to zero.
+    pub use_observer: bool,
     pub min_thrust_n: f64,
-    /// Above this |phi| (rad) `J_p J_a` counts as singular (Eq. 55).
     pub max_roll_rad: f64,
 }
 
-impl Default for ControllerConfig {
-    fn default() -> Self {
-        ControllerConfig {
-            kind: ControllerKind::ChadcSat,
-            chadc: Gains::paper_chadc(),
-            dofl: Gains::paper_dofl(),
-            boundary_layer: 0.1,
-            min_thrust_n: 0.1,
-            max_roll_rad: 80f64.to_radians(),
-        }
-    }
-}
-
-impl ControllerConfig {
-    /// What the law `kind` reads of this configuration: its gains, its switching function and
-    /// whether it uses the observer (the other law's gains are no part of it).
-    pub fn law(&self) -> (Gains, Switching, bool) {
-        match self.kind {
-            ControllerKind::ChadcSat => (
-                self.chadc,
+impl ChadcSettings {
+    /// The settings of law `kind` in `cfg` (the other laws' gains are no part of them).
+    pub fn of(kind: ControllerKind, cfg: &ControllerConfig) -> Self {
+        let (gains, switching, use_observer) = match kind {
+            ControllerKind::ChadcSign => (cfg.chadc, Switching::Sign, true),
+            ControllerKind::Smc => (cfg.chadc, Switching::Sign, false),
+            // No switching term (k_ps = k_hs = 0); the function is irrelevant.
+            ControllerKind::Dofl => (cfg.dofl, Switching::Sign, true),
+            // CHADC sat, and the law this file would make of any other kind.
+            _ => (
+                cfg.chadc,
                 Switching::Sat {
-                    phi: self.boundary_layer,
+                    phi: cfg.boundary_layer,
                 },
                 true,
             ),
-            ControllerKind::ChadcSign => (self.chadc, Switching::Sign, true),
-            ControllerKind::Smc => (self.chadc, Switching::Sign, false),
-            // No switching term (k_ps = k_hs = 0); the function is irrelevant.
-            ControllerKind::Dofl => (self.dofl, Switching::Sign, true),
+        };
+        ChadcSettings {
+            gains,
+            switching,
+            use_observer,
+            min_thrust_n: cfg.min_thrust_n,
+            max_roll_rad: cfg.max_roll_rad,
         }
-    }
-
-    /// Check every field; the message names it.
-    pub fn validate(&self) -> Result<(), String> {
-        self.chadc.validate("controller.chadc")?;
-        self.dofl.validate("controller.dofl")?;
-        if !(self.boundary_layer.is_finite() && self.boundary_layer > 0.0) {
-            return Err(format!(
-                "controller.boundary_layer must be > 0, got {}",
-                self.boundary_layer
-            ));
-        }
-        if !(self.min_thrust_n.is_finite() && self.min_thrust_n > 0.0) {
-            return Err(format!(
-                "controller.min_thrust_n must be > 0, got {}",
-                self.min_thrust_n
-            ));
-        }
-        if !(self.max_roll_rad.is_finite()
-            && self.max_roll_rad > 0.0
-            && self.max_roll_rad < std::f64::consts::FRAC_PI_2)
-        {
-            return Err(format!(
-                "controller.max_roll_rad must be in (0, pi/2), got {}",
-                self.max_roll_rad
-            ));
-        }
-        Ok(())
     }
 }
 
@@ -214,37 +175,43 @@ impl Switching {
 #[derive(Debug, Clone)]
 pub struct Chadc {
     kind: ControllerKind,
-    gains: Gains,
-    switching: Switching,
-    /// SMC: every estimate forced to zero.
-    use_observer: bool,
+    settings: ChadcSettings,
     plant: PlantParams,
     observer: Observer,
     /// Dynamic extension states `U1` (N) and `U1'` (N/s).
     u1_n: f64,
     u1_dot_nps: f64,
-    min_thrust_n: f64,
-    max_roll_rad: f64,
     diag: ControlDiagnostics,
 }
 
 impl Chadc {
     /// The law `cfg.kind` with its gains from `cfg`, for plant model `plant`.
     pub fn new(cfg: &ControllerConfig, plant: &PlantParams) -> Self {
-        let (gains, switching, use_observer) = cfg.law();
+        Self::of_kind(cfg.kind, cfg, plant)
+    }
+
+    /// The law `kind` with its gains from `cfg`, for plant model `plant`.
+    pub fn of_kind(kind: ControllerKind, cfg: &ControllerConfig, plant: &PlantParams) -> Self {
+        let settings = ChadcSettings::of(kind, cfg);
         Chadc {
-            kind: cfg.kind,
-            gains,
-            switching,
-            use_observer,
+            kind,
+            settings,
             plant: *plant,
-            observer: Observer::new(plant, &gains.l_d),
+            observer: Observer::new(plant, &settings.gains.l_d),
             u1_n: plant.hover_thrust_n(),
             u1_dot_nps: 0.0,
-            min_thrust_n: cfg.min_thrust_n,
-            max_roll_rad: cfg.max_roll_rad,
             diag: ControlDiagnostics::default(),
         }
+    }
+
+    /// [`Self::of_kind`], boxed: the constructor of CHADC sat, CHADC sign, SMC and DOFL in
+    /// the list of laws.
+    pub fn boxed(
+        kind: ControllerKind,
+        cfg: &ControllerConfig,
+        plant: &PlantParams,
+    ) -> Box<dyn Controller + Send> {
+        Box::new(Self::of_kind(kind, cfg, plant))
     }
 }
 
@@ -263,20 +230,26 @@ impl Controller for Chadc {
         dt_s: f64,
     ) -> Result<ControlInputs, ControlError> {
         let pp = &self.plant;
-        let g = &self.gains;
+        let ChadcSettings {
+            gains: ref g,
+            switching,
+            use_observer,
+            min_thrust_n,
+            max_roll_rad,
+        } = self.settings;
         let (m, ix, iy, iz) = (pp.mass_kg, pp.ix_kgm2, pp.iy_kgm2, pp.iz_kgm2);
         let (u1, u1_dot) = (self.u1_n, self.u1_dot_nps);
         let (phi, psi) = (x.euler_rad.x, x.euler_rad.z);
         let (p, q, rr) = (x.rates_radps.x, x.rates_radps.y, x.rates_radps.z);
 
-        if u1.abs() < self.min_thrust_n || phi.abs() > self.max_roll_rad || !u1.is_finite() {
+        if u1.abs() < min_thrust_n || phi.abs() > max_roll_rad || !u1.is_finite() {
             return Err(ControlError::Singular {
                 u1_n: u1,
                 phi_rad: phi,
             });
         }
 
-        let d_hat = if self.use_observer {
+        let d_hat = if use_observer {
             self.observer.estimate(x)
         } else {
             [0.0; N_DIST]
@@ -292,7 +265,7 @@ impl Controller for Chadc {
         // Eq. 43 with J_b = 1 / I_z.
         let u2 = -iz
             * (g.c_h * (rr + d_psi - r.yaw_rate_radps) + d_r / iz - r.yaw_acc_radps2
-                + g.k_hs * self.switching.apply(s_h)
+                + g.k_hs * switching.apply(s_h)
                 + g.k_h * s_h);
 
         // Position subsystem.
@@ -312,9 +285,9 @@ impl Controller for Chadc {
         let s_p = e_p1 * g.c1 + e_p2 * g.c2 + e_p3 * g.c3 + e_p4;
         // Eq. 53: everything inside -(J_p J_a)^-1 ( ... ).
         let sw = Vector3::new(
-            self.switching.apply(s_p.x),
-            self.switching.apply(s_p.y),
-            self.switching.apply(s_p.z),
+            switching.apply(s_p.x),
+            switching.apply(s_p.y),
+            switching.apply(s_p.z),
         );
         let inner = e_p2 * g.c1
             + e_p3 * g.c2
@@ -343,7 +316,7 @@ impl Controller for Chadc {
         let out = [u1, u_roll, u_pitch, u2];
 
         // Advance the observer on the model f(x, u) (Eq. 16) and the dynamic extension.
-        if self.use_observer {
+        if use_observer {
             let f_y = [
                 f1.x,
                 f1.y,
@@ -373,5 +346,9 @@ impl Controller for Chadc {
 
     fn kind(&self) -> ControllerKind {
         self.kind
+    }
+
+    fn same_law(&self, cfg: &ControllerConfig) -> bool {
+        ChadcSettings::of(self.kind, cfg) == self.settings
     }
 }

@@ -1,18 +1,21 @@
 //! Control: the disturbance observer (Eq. 30-37), CHADC (Eq. 38-53), the SMC and DOFL baselines
-//! (DESIGN.md 2.6-2.7) behind one small [`Controller`] interface, and the reference trajectory
-//! generator that turns setpoint steps into smooth references.
+//! (DESIGN.md 2.6-2.7) behind one small [`Controller`] interface, the list of laws and
+//! [`build`] (`laws.rs`), and the reference trajectory generator that turns setpoint steps into
+//! smooth references.
 //!
 //! Controllers are pure: they see the measured plant state, the reference and `dt`, never
 //! sockets, tokio or the wall clock.
 
 pub mod chadc;
-pub use chadc::{Chadc, ControllerConfig, Gains, Switching};
+pub use chadc::{Chadc, Gains, Switching};
 pub mod jacobians;
+pub mod laws;
+pub(crate) use laws::ctl_type_description;
+pub use laws::{ControllerConfig, ControllerKind, UnknownController, build};
 pub mod observer;
 pub mod reference;
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
 use crate::plant::PlantState;
 
@@ -46,77 +49,6 @@ impl Reference {
             yaw_rad,
             ..Default::default()
         }
-    }
-}
-
-/// Which control law flies the vehicle. `CTL_TYPE` parameter values in brackets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    /// CHADC with `sat(S / phi)` switching [0].
-    #[default]
-    ChadcSat,
-    /// CHADC with `sign(S)` switching [1].
-    ChadcSign,
-    /// Sliding mode control without the observer (every estimate zero, `sign`) [2].
-    Smc,
-    /// Disturbance-observer-based feedback linearisation, all poles at -2 [3].
-    Dofl,
-}
-
-impl ControllerKind {
-    /// Every kind, in `CTL_TYPE` order.
-    pub const ALL: [ControllerKind; 4] = [
-        ControllerKind::ChadcSat,
-        ControllerKind::ChadcSign,
-        ControllerKind::Smc,
-        ControllerKind::Dofl,
-    ];
-
-    /// The command-line / file name (`chadc-sat`, ...).
-    pub fn name(self) -> &'static str {
-        match self {
-            ControllerKind::ChadcSat => "chadc-sat",
-            ControllerKind::ChadcSign => "chadc-sign",
-            ControllerKind::Smc => "smc",
-            ControllerKind::Dofl => "dofl",
-        }
-    }
-
-    /// The paper's label (`CHADC sat`, ...), for plots and reports.
-    pub fn label(self) -> &'static str {
-        match self {
-            ControllerKind::ChadcSat => "CHADC sat",
-            ControllerKind::ChadcSign => "CHADC sign",
-            ControllerKind::Smc => "SMC",
-            ControllerKind::Dofl => "DOFL",
-        }
-    }
-
-    /// The `CTL_TYPE` parameter value.
-    pub fn ctl_type(self) -> i32 {
-        match self {
-            ControllerKind::ChadcSat => 0,
-            ControllerKind::ChadcSign => 1,
-            ControllerKind::Smc => 2,
-            ControllerKind::Dofl => 3,
-        }
-    }
-
-    /// From a `CTL_TYPE` parameter value.
-    pub fn from_ctl_type(v: i32) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.ctl_type() == v)
-    }
-
-    /// From the command-line name.
-    pub fn from_name(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == s)
-    }
-}
-
-impl std::fmt::Display for ControllerKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
     }
 }
 
@@ -168,4 +100,9 @@ pub trait Controller {
 
     /// Which law this is.
     fn kind(&self) -> ControllerKind;
+
+    /// Whether `cfg` configures this law as it is (the same gains, switching and limits), so
+    /// that [`build`]ing `self.kind()` from it would make the same law. A change elsewhere in
+    /// `cfg` (another law's gains) leaves it `true`.
+    fn same_law(&self, cfg: &ControllerConfig) -> bool;
 }

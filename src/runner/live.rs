@@ -59,8 +59,8 @@ pub struct RunArgs {
     /// Stop after this much vehicle time (s).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Initial controller: chadc-sat, chadc-sign, smc or dofl (default: CTL_TYPE's default).
-    #[arg(long)]
+    /// Initial controller (default: CTL_TYPE's default).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::control::ControllerKind::NAMES))]
     pub controller: Option<String>,
     /// GCS link local address (default 127.0.0.1:18570+instance).
     #[arg(long)]
@@ -268,9 +268,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
     };
     let mut vehicle = Vehicle::new(scenario.as_ref(), &config)?;
     if let Some(name) = &args.controller {
-        let kind = crate::control::ControllerKind::from_name(name).with_context(|| {
-            format!("unknown controller '{name}': expected chadc-sat, chadc-sign, smc or dofl")
-        })?;
+        let kind: crate::control::ControllerKind = name.parse()?;
         vehicle
             .set_param(Param::CtlType, f64::from(kind.ctl_type()))
             .map_err(|e| anyhow::anyhow!("{e}"))?;

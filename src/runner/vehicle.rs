@@ -8,6 +8,7 @@
 
 use nalgebra::Vector3;
 
+use crate::autopilot::gain_table;
 use crate::autopilot::mission_exec::MissionRunState;
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
@@ -15,7 +16,7 @@ use crate::autopilot::{
     ParamValue, VehicleCommand, VehicleConfig, VehicleView,
 };
 use crate::config::{ConfigError, InitialState, ReferenceConfig, Scenario, WindConfig};
-use crate::control::{ControllerKind, Gains};
+use crate::control::ControllerKind;
 use crate::disturbance::{FailureConfig, FailureSchedule};
 use crate::frames;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
@@ -30,115 +31,6 @@ const BATTERY_MIN: f64 = 0.5;
 /// Current at hover (A) and idle (A).
 const HOVER_CURRENT_A: f64 = 18.0;
 const IDLE_CURRENT_A: f64 = 0.5;
-
-/// The parameters that carry one law's gains; a gain without a parameter keeps its configured
-/// value (DOFL has no switching term, so `k_hs` and `k_ps` stay 0).
-struct GainParams {
-    c_h: Param,
-    k_h: Param,
-    k_hs: Option<Param>,
-    c: [Param; 3],
-    k_p: Param,
-    k_ps: Option<Param>,
-    l_d: [Param; 5],
-}
-
-const CHADC_GAINS: GainParams = GainParams {
-    c_h: Param::CtlCH,
-    k_h: Param::CtlKH,
-    k_hs: Some(Param::CtlKHs),
-    c: [Param::CtlC1, Param::CtlC2, Param::CtlC3],
-    k_p: Param::CtlKP,
-    k_ps: Some(Param::CtlKPs),
-    l_d: [
-        Param::CtlLd1,
-        Param::CtlLd2,
-        Param::CtlLd3,
-        Param::CtlLd4,
-        Param::CtlLd5,
-    ],
-};
-
-const DOFL_GAINS: GainParams = GainParams {
-    c_h: Param::DoflCH,
-    k_h: Param::DoflKH,
-    k_hs: None,
-    c: [Param::DoflC1, Param::DoflC2, Param::DoflC3],
-    k_p: Param::DoflKP,
-    k_ps: None,
-    l_d: [
-        Param::DoflLd1,
-        Param::DoflLd2,
-        Param::DoflLd3,
-        Param::DoflLd4,
-        Param::DoflLd5,
-    ],
-};
-
-impl GainParams {
-    /// The parameter of each gain, in the order of [`gain_array`].
-    fn slots(&self) -> [Option<Param>; 13] {
-        let [c1, c2, c3] = self.c.map(Some);
-        let [l1, l2, l3, l4, l5] = self.l_d.map(Some);
-        [
-            Some(self.c_h),
-            Some(self.k_h),
-            self.k_hs,
-            c1,
-            c2,
-            c3,
-            Some(self.k_p),
-            self.k_ps,
-            l1,
-            l2,
-            l3,
-            l4,
-            l5,
-        ]
-    }
-
-    /// Every (parameter, value) pair of `g`.
-    fn values(&self, g: &Gains) -> impl Iterator<Item = (Param, f64)> {
-        self.slots()
-            .into_iter()
-            .zip(gain_array(g))
-            .filter_map(|(p, v)| p.map(|p| (p, v)))
-    }
-
-    /// The gains in `table`, with `fixed`'s value for a gain without a parameter.
-    fn read(&self, table: &ParamTable, fixed: &Gains) -> Gains {
-        let mut a = gain_array(fixed);
-        for (v, p) in a.iter_mut().zip(self.slots()) {
-            if let Some(p) = p {
-                *v = table.f(p);
-            }
-        }
-        let [c_h, k_h, k_hs, c1, c2, c3, k_p, k_ps, l1, l2, l3, l4, l5] = a;
-        Gains {
-            c_h,
-            k_h,
-            k_hs,
-            c1,
-            c2,
-            c3,
-            k_p,
-            k_ps,
-            l_d: [l1, l2, l3, l4, l5],
-        }
-    }
-
-    fn contains(&self, p: Param) -> bool {
-        self.slots().contains(&Some(p))
-    }
-}
-
-/// `g` as one array, in field order.
-fn gain_array(g: &Gains) -> [f64; 13] {
-    let [l1, l2, l3, l4, l5] = g.l_d;
-    [
-        g.c_h, g.k_h, g.k_hs, g.c1, g.c2, g.c3, g.k_p, g.k_ps, l1, l2, l3, l4, l5,
-    ]
-}
 
 /// The live vehicle. See the module docs.
 pub struct Vehicle {
@@ -193,12 +85,9 @@ impl Vehicle {
         let mut params = ParamTable::new();
         let _ = params.set_initial(Param::MavSysId, f64::from(config.system_id));
         let c = &s.controller;
-        let gains = CHADC_GAINS
-            .values(&c.chadc)
-            .chain(DOFL_GAINS.values(&c.dofl));
+        let gains = gain_table::initial_values(c);
         let init = [
             (Param::CtlType, f64::from(c.kind.ctl_type())),
-            (Param::CtlPhi, c.boundary_layer),
             (
                 Param::SimTurbEn,
                 if s.turbulence.enabled { 1.0 } else { 0.0 },
@@ -398,10 +287,7 @@ impl Vehicle {
     }
 
     fn apply_gains(&mut self) -> Result<(), String> {
-        let mut cfg = *self.sim.controller_config();
-        cfg.chadc = CHADC_GAINS.read(&self.params, &cfg.chadc);
-        cfg.dofl = DOFL_GAINS.read(&self.params, &cfg.dofl);
-        cfg.boundary_layer = self.params.f(Param::CtlPhi);
+        let cfg = gain_table::apply(&self.params, self.sim.controller_config());
         self.sim.set_controller_config(cfg)
     }
 
@@ -414,7 +300,7 @@ impl Vehicle {
                     self.sim.set_controller(kind);
                 }
             }
-            _ if p == CtlPhi || CHADC_GAINS.contains(p) || DOFL_GAINS.contains(p) => {
+            _ if gain_table::is_gain(p) => {
                 self.apply_gains()?;
             }
             SimWindN | SimWindE | SimWindD => {
@@ -679,9 +565,12 @@ mod tests {
     }
 }
 
+/// The gain table's binding through the live vehicle (the table's own tests are in
+/// `autopilot/gain_table.rs`).
 #[cfg(test)]
 mod gain_params {
     use super::*;
+    use crate::control::Gains;
 
     fn vehicle(scenario: Option<&str>) -> Vehicle {
         let scn = scenario.map(|text| {
@@ -689,24 +578,6 @@ mod gain_params {
                 .unwrap_or_else(|e| panic!("{e}"))
         });
         Vehicle::new(scn.as_ref(), &VehicleConfig::default()).unwrap_or_else(|e| panic!("{e}"))
-    }
-
-    #[test]
-    fn every_gain_of_both_laws_is_a_parameter_with_the_paper_default() {
-        let v = vehicle(None);
-        for (set, gains, n) in [
-            (&CHADC_GAINS, Gains::paper_chadc(), 13),
-            (&DOFL_GAINS, Gains::paper_dofl(), 11),
-        ] {
-            assert_eq!(set.values(&gains).count(), n);
-            for (p, want) in set.values(&gains) {
-                assert_eq!(v.params().f(p), want, "{} default", p.def().name);
-            }
-            assert_eq!(set.read(v.params(), &gains), gains);
-        }
-        // DOFL has no switching term: no parameter could give it one.
-        assert_eq!(v.sim.controller_config().dofl.k_ps, 0.0);
-        assert_eq!(v.sim.controller_config().dofl.k_hs, 0.0);
     }
 
     #[test]
