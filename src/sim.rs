@@ -1,5 +1,6 @@
-//! One tick, top to bottom: failure schedule -> controller (or idle / open-loop drive) ->
-//! rotor model -> wind (gusts + turbulence) -> plant RK4 with drag -> ground contact.
+//! One tick, top to bottom: failure schedule -> controller (the position law, the attitude law,
+//! or idle / open-loop drive) -> rotor model -> wind (gusts + turbulence) -> plant RK4 with drag
+//! -> ground contact.
 //!
 //! `Sim` is pure: time is its own integer microsecond counter, nothing here sees sockets, tokio
 //! or the wall clock, and a tick allocates nothing.
@@ -9,8 +10,8 @@ use nalgebra::Vector3;
 use crate::config::{ConfigError, Scenario};
 use crate::control::observer::N_DIST;
 use crate::control::{
-    self, ControlDiagnostics, ControlError, ControlInputs, Controller, ControllerConfig,
-    ControllerKind, Reference,
+    self, AttitudeSmc, AttitudeTarget, ControlDiagnostics, ControlError, ControlInputs, Controller,
+    ControllerConfig, ControllerKind, Reference,
 };
 use crate::disturbance::{DragConfig, FailureSchedule, MeanWind, TurbulenceConfig, VonKarman};
 use crate::plant::{self, EulerTrig, GroundConfig, PlantParams, PlantState, Rotors};
@@ -27,6 +28,21 @@ pub enum Drive<'a> {
     /// controller with a fresh observer and the last commanded U1 as its initial thrust; every
     /// step that starts in ground contact restarts the observer (no windup against the ground).
     Closed(&'a Reference),
+    /// The attitude law on this attitude/rate/thrust target, whatever law `CTL_TYPE` selects
+    /// for positions (the CHADC family has no attitude input). Engaged, and restarted in
+    /// ground contact, as `Closed`.
+    Attitude(&'a AttitudeTarget),
+}
+
+/// Which law flew the last step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Engaged {
+    /// None: idle or open loop.
+    Off,
+    /// The position law (`Drive::Closed`).
+    Position,
+    /// The attitude law (`Drive::Attitude`).
+    Attitude,
 }
 
 /// What one step did: the step that *starts* at `time` from `state`. Plain data, paper frame.
@@ -58,8 +74,10 @@ pub struct Snapshot {
     pub crashed: bool,
     /// The active law.
     pub controller: ControllerKind,
-    /// The controller flew this step.
+    /// The position law flew this step (`Drive::Closed`).
     pub closed_loop: bool,
+    /// The attitude law flew this step, toward this target (`Drive::Attitude`).
+    pub attitude_target: Option<AttitudeTarget>,
     /// The controller refused this step (singular), and the inputs were held.
     pub control_error: Option<ControlError>,
     /// Rotor effectiveness `lambda_1..4`.
@@ -82,7 +100,9 @@ pub struct Sim {
     failures: FailureSchedule,
     controller_cfg: ControllerConfig,
     controller: Box<dyn Controller + Send>,
-    was_closed: bool,
+    /// The attitude law of `Drive::Attitude` (configured from `controller_cfg.att_smc`).
+    attitude: AttitudeSmc,
+    engaged: Engaged,
     last_u: ControlInputs,
     last_reference: Reference,
     crashed: bool,
@@ -122,6 +142,8 @@ impl Sim {
         let mut controller =
             control::build(scenario.controller.kind, &scenario.controller, &params);
         controller.reset(&state, u1, init.u1_dot_nps);
+        let mut attitude = AttitudeSmc::new(&scenario.controller.att_smc, &params);
+        attitude.reset(&state, u1);
         let reference = Reference::hold(
             Vector3::from(scenario.reference.pos_m),
             scenario.reference.yaw_rad,
@@ -149,8 +171,9 @@ impl Sim {
             failures,
             controller_cfg: scenario.controller,
             controller,
+            attitude,
             // The scenario starts engaged: its initial U1 is the dynamic extension's state.
-            was_closed: true,
+            engaged: Engaged::Position,
             last_u: [u1, 0.0, 0.0, 0.0],
             last_reference: reference,
             crashed: false,
@@ -171,14 +194,15 @@ impl Sim {
 
         // 2. Commanded inputs.
         let mut control_error = None;
-        let (u_cmd, closed) = match drive {
-            Drive::Idle => ([0.0; 4], false),
-            Drive::Open(u) => (u, false),
+        let on_ground = self.snapshot.on_ground;
+        let engage_u1 = self.last_u[0].max(self.controller_cfg.min_thrust_n);
+        let (u_cmd, engaged, attitude_target) = match drive {
+            Drive::Idle => ([0.0; 4], Engaged::Off, None),
+            Drive::Open(u) => (u, Engaged::Off, None),
             Drive::Closed(reference) => {
-                if !self.was_closed {
-                    let u1 = self.last_u[0].max(self.controller_cfg.min_thrust_n);
-                    self.controller.reset(&x, u1, 0.0);
-                } else if self.snapshot.on_ground {
+                if self.engaged != Engaged::Position {
+                    self.controller.reset(&x, engage_u1, 0.0);
+                } else if on_ground {
                     // In ground contact the observer restarts every step, as an autopilot resets
                     // its integrators while landed: the ground holds the attitude the commanded
                     // moments would change, and the observer would integrate that difference
@@ -187,20 +211,38 @@ impl Sim {
                     self.controller.reset(&x, u1, u1_dot);
                 }
                 self.last_reference = *reference;
-                match self.controller.update(&x, reference, self.dt_s) {
-                    Ok(u) => (u, true),
+                let u = match self.controller.update(&x, reference, self.dt_s) {
+                    Ok(u) => u,
                     Err(e) => {
                         control_error = Some(e);
-                        ([self.last_u[0], 0.0, 0.0, 0.0], true)
+                        [self.last_u[0], 0.0, 0.0, 0.0]
                     }
+                };
+                (u, Engaged::Position, None)
+            }
+            Drive::Attitude(target) => {
+                if self.engaged != Engaged::Attitude {
+                    self.attitude.reset(&x, engage_u1);
+                } else if on_ground {
+                    // As for the position law.
+                    let u1 = self.attitude.thrust_n();
+                    self.attitude.reset(&x, u1);
                 }
+                let u = match self.attitude.update(&x, target, self.dt_s) {
+                    Ok(u) => u,
+                    Err(e) => {
+                        control_error = Some(e);
+                        [self.last_u[0], 0.0, 0.0, 0.0]
+                    }
+                };
+                (u, Engaged::Attitude, Some(*target))
             }
         };
-        self.was_closed = closed;
-        let diag = if closed {
-            self.controller.diagnostics()
-        } else {
-            ControlDiagnostics::default()
+        self.engaged = engaged;
+        let diag = match engaged {
+            Engaged::Off => ControlDiagnostics::default(),
+            Engaged::Position => self.controller.diagnostics(),
+            Engaged::Attitude => self.attitude.diagnostics(),
         };
 
         // 3. Rotors.
@@ -263,7 +305,8 @@ impl Sim {
             on_ground: contact.on_ground,
             crashed: self.crashed,
             controller: self.controller.kind(),
-            closed_loop: closed,
+            closed_loop: engaged == Engaged::Position,
+            attitude_target,
             control_error,
             rotor_effectiveness: self.rotors.effectiveness(),
         };
@@ -306,11 +349,16 @@ impl Sim {
     pub fn set_controller_config(&mut self, cfg: ControllerConfig) -> Result<(), String> {
         cfg.validate()?;
         self.controller_cfg = cfg;
+        let u1 = self.last_u[0].max(cfg.min_thrust_n);
+        if *self.attitude.gains() != cfg.att_smc {
+            self.attitude = AttitudeSmc::new(&cfg.att_smc, &self.params);
+            self.attitude.reset(&self.state, u1);
+        }
         if cfg.kind == self.controller.kind() && self.controller.same_law(&cfg) {
             return Ok(());
         }
         let mut c = control::build(cfg.kind, &cfg, &self.params);
-        c.reset(&self.state, self.last_u[0].max(cfg.min_thrust_n), 0.0);
+        c.reset(&self.state, u1, 0.0);
         self.controller = c;
         Ok(())
     }
@@ -486,6 +534,83 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn att_smc_holds_an_undisturbed_hover_exactly() {
+        let s = Scenario::parse(
+            "[drag]\nenabled = false\n[controller]\nkind = \"att-smc\"\n",
+            Path::new("hover.toml"),
+        )
+        .unwrap();
+        let mut sim = Sim::new(&s).unwrap();
+        let r = Reference::hold(Vector3::new(0.0, 0.0, 10.0), 0.0);
+        for _ in 0..10_000 {
+            let snap = sim.tick(Drive::Closed(&r));
+            assert_eq!(snap.controller, ControllerKind::AttSmc);
+            assert!((snap.state.pos_m - r.pos_m).norm() < 1e-9);
+        }
+    }
+
+    /// From a hover flown by CHADC sat, attitude targets engage the attitude law (a fresh
+    /// observer, the thrust in force), fly, and hand back: the position law re-engages and
+    /// returns to the reference.
+    #[test]
+    fn attitude_targets_engage_the_attitude_law_and_hand_back() {
+        let s = Scenario::parse("[drag]\nenabled = false\n", Path::new("a.toml")).unwrap();
+        let mut sim = Sim::new(&s).unwrap();
+        let r = Reference::hold(Vector3::new(0.0, 0.0, 10.0), 0.0);
+        for _ in 0..1000 {
+            sim.tick(Drive::Closed(&r));
+        }
+        let hover = sim.params().hover_thrust_n();
+        // Pitch 5 deg nose down (theta > 0 tilts the thrust towards +x, Eq. 8) for 1 s.
+        let tilt = AttitudeTarget::euler(0.0, 5f64.to_radians(), 0.0, hover);
+        for k in 0..1000 {
+            let snap = sim.tick(Drive::Attitude(&tilt));
+            assert!(!snap.closed_loop && snap.attitude_target == Some(tilt));
+            assert_eq!(snap.u_cmd[0], hover, "{k}");
+        }
+        let x = *sim.state();
+        assert!(
+            (x.euler_rad.y - 5f64.to_radians()).abs() < 0.2f64.to_radians(),
+            "{x:?}"
+        );
+        assert!(x.vel_mps.x > 0.3, "accelerates north: {x:?}");
+        // Body rates only, thrust held (THROTTLE_IGNORE): yaw at 0.5 rad/s.
+        let spin = AttitudeTarget {
+            thrust_n: None,
+            ..AttitudeTarget::body_rates(Vector3::new(0.0, 0.0, 0.5), 0.0)
+        };
+        for _ in 0..1000 {
+            assert_eq!(sim.tick(Drive::Attitude(&spin)).u_cmd[0], hover);
+        }
+        assert!((sim.state().rates_radps.z - 0.5).abs() < 0.01);
+        for _ in 0..20_000 {
+            let snap = sim.tick(Drive::Closed(&r));
+            assert!(snap.closed_loop && snap.attitude_target.is_none());
+        }
+        assert!(
+            (sim.state().pos_m - r.pos_m).norm() < 0.05,
+            "{:?}",
+            sim.state()
+        );
+    }
+
+    /// An attitude gain change re-makes the attitude law; other gains leave it alone.
+    #[test]
+    fn an_attitude_gain_change_reaches_the_attitude_law() {
+        let s = Scenario::parse("", Path::new("a.toml")).unwrap();
+        let mut sim = Sim::new(&s).unwrap();
+        let mut cfg = *sim.controller_config();
+        cfg.dofl.k_p = 3.0;
+        sim.set_controller_config(cfg).unwrap();
+        assert_eq!(*sim.attitude.gains(), cfg.att_smc);
+        cfg.att_smc.c_rp = 5.0;
+        sim.set_controller_config(cfg).unwrap();
+        assert_eq!(sim.attitude.gains().c_rp, 5.0);
+        cfg.att_smc.phi = -1.0;
+        assert!(sim.set_controller_config(cfg).is_err());
     }
 
     #[test]

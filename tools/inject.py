@@ -55,7 +55,7 @@ from chadc_mav import (  # noqa: E402
     result_name,
 )
 
-CONTROLLERS = {"chadc-sat": 0, "chadc-sign": 1, "smc": 2, "dofl": 3}
+CONTROLLERS = {"chadc-sat": 0, "chadc-sign": 1, "smc": 2, "dofl": 3, "att-smc": 4}
 FAILURE_UNIT_MOTOR = 101  # FAILURE_UNIT_SYSTEM_MOTOR
 FAILURE_TYPE = {"ok": 0, "off": 1}  # FAILURE_TYPE_OK, FAILURE_TYPE_OFF
 

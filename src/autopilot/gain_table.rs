@@ -11,7 +11,7 @@
 //! constant in [`GAIN_TABLE`].
 
 use super::params::{Param, ParamTable};
-use crate::control::{ControllerConfig, Gains};
+use crate::control::{AttSmcGains, ControllerConfig, Gains};
 
 /// One gain of a law's gain set `G`, bound to a parameter.
 pub struct GainRow<G> {
@@ -96,17 +96,46 @@ pub const DOFL_GAINS: LawGains<Gains> = LawGains {
     }),
 };
 
+/// The attitude sliding-mode law (`att-smc`, and attitude targets flown directly): `ASMC_*`.
+pub const ATT_SMC_GAINS: LawGains<AttSmcGains> = LawGains {
+    what: "controller.att_smc",
+    get: |c| c.att_smc,
+    put: |c, g| c.att_smc = g,
+    rows: gain_rows!(AttSmcGains {
+        AsmcCRp => c_rp,
+        AsmcKRp => k_rp,
+        AsmcKsRp => ks_rp,
+        AsmcCY => c_y,
+        AsmcKY => k_y,
+        AsmcKsY => ks_y,
+        AsmcPhi => phi,
+        AsmcKPos => k_pos,
+        AsmcKVel => k_vel,
+        AsmcTiltMax => max_tilt_deg,
+        AsmcLd1 => l_d[0],
+        AsmcLd2 => l_d[1],
+        AsmcLd3 => l_d[2],
+        AsmcLd4 => l_d[3],
+        AsmcLd5 => l_d[4],
+    }),
+};
+
 impl<G: Copy> LawGains<G> {
     /// Every (parameter, value) pair of `g`.
     pub fn values<'a>(&'a self, g: &'a G) -> impl Iterator<Item = (Param, f64)> + 'a {
         self.rows.iter().map(move |r| (r.param, (r.get)(g)))
     }
 
-    /// The gains in `table`, with `fixed`'s value for a gain without a parameter.
+    /// The gains in `table`, with `fixed`'s value for a gain without a parameter, and for a
+    /// gain whose parameter holds what `fixed`'s value becomes as a parameter (a REAL32 holds
+    /// 0.1 as 0.100000001: reading that back would change the law in force when nobody did).
     pub fn read(&self, table: &ParamTable, fixed: &G) -> G {
         let mut g = *fixed;
         for r in self.rows {
-            (r.set)(&mut g, table.f(r.param));
+            let now = table.get(r.param);
+            if table.validate(r.param, (r.get)(fixed)).ok() != Some(now) {
+                (r.set)(&mut g, now.as_f64());
+            }
         }
         g
     }
@@ -146,7 +175,8 @@ impl<G: Copy + Sync> GainBinding for LawGains<G> {
 }
 
 /// Every law's gains.
-pub const GAIN_TABLE: &[&dyn GainBinding] = &[&SHARED_GAINS, &CHADC_GAINS, &DOFL_GAINS];
+pub const GAIN_TABLE: &[&dyn GainBinding] =
+    &[&SHARED_GAINS, &CHADC_GAINS, &DOFL_GAINS, &ATT_SMC_GAINS];
 
 /// Whether `p` carries a gain of some law.
 pub fn is_gain(p: Param) -> bool {
@@ -188,10 +218,36 @@ mod tests {
             }
             assert_eq!(set.read(&params, &gains), gains);
         }
+        let att = AttSmcGains::default();
+        assert_eq!(ATT_SMC_GAINS.values(&att).count(), 15);
+        for (p, want) in ATT_SMC_GAINS.values(&att) {
+            assert_eq!(
+                params.f(p),
+                f64::from(want as f32),
+                "{} default",
+                p.def().name
+            );
+        }
+        assert_eq!(ATT_SMC_GAINS.read(&params, &att), att);
         // DOFL has no switching term: no parameter could give it one.
         let cfg = apply(&params, &ControllerConfig::default());
         assert_eq!(cfg.dofl.k_ps, 0.0);
         assert_eq!(cfg.dofl.k_hs, 0.0);
+    }
+
+    /// CTL_PHI holds 0.1 as the REAL32 0.100000001: reading the table back must not change
+    /// the configured 0.1 (that would re-engage CHADC sat on the first write of any gain).
+    #[test]
+    fn a_parameter_holding_the_configured_value_leaves_the_gain_exact() {
+        let cfg = ControllerConfig::default();
+        let mut t = ParamTable::new();
+        for (p, v) in initial_values(&cfg) {
+            assert!(t.set_initial(p, v).is_ok());
+        }
+        assert_ne!(t.f(Param::CtlPhi), cfg.boundary_layer, "REAL32 rounding");
+        assert_eq!(apply(&t, &cfg), cfg);
+        assert!(t.set(Param::CtlPhi, 0.25).is_ok());
+        assert_eq!(apply(&t, &cfg).boundary_layer, 0.25);
     }
 
     #[test]

@@ -135,6 +135,21 @@ param_table! {
     DoflLd3 => "DOFL_LD3", Real, 1.0, 0.01, 1000.0, "1/s", false, "DOFL observer gain l_d3";
     DoflLd4 => "DOFL_LD4", Real, 1.0, 0.01, 1000.0, "1/s", false, "DOFL observer gain l_d4";
     DoflLd5 => "DOFL_LD5", Real, 1.0, 0.01, 1000.0, "1/s", false, "DOFL observer gain l_d5";
+    AsmcCRp => "ASMC_C_RP", Real, 8.0, 0.01, 1000.0, "1/s", false, "Att-SMC roll/pitch surface slope c (on S = 0 the angle error decays as exp(-c t)); ASMC_* set the gains of att-smc and of attitude targets flown directly (docs/control/attitude-smc.md)";
+    AsmcKRp => "ASMC_K_RP", Real, 12.0, 0.01, 1000.0, "1/s", false, "Att-SMC roll/pitch reaching gain k";
+    AsmcKsRp => "ASMC_KS_RP", Real, 2.0, 0.0, 1000.0, "rad/s^2", false, "Att-SMC roll/pitch switching gain k_s";
+    AsmcCY => "ASMC_C_Y", Real, 3.0, 0.01, 1000.0, "1/s", false, "Att-SMC yaw surface slope c";
+    AsmcKY => "ASMC_K_Y", Real, 6.0, 0.01, 1000.0, "1/s", false, "Att-SMC yaw reaching gain k";
+    AsmcKsY => "ASMC_KS_Y", Real, 1.0, 0.0, 1000.0, "rad/s^2", false, "Att-SMC yaw switching gain k_s";
+    AsmcPhi => "ASMC_PHI", Real, 0.2, 0.0001, 100.0, "rad/s", false, "Att-SMC boundary layer phi of sat(S/phi), all three surfaces";
+    AsmcKPos => "ASMC_K_POS", Real, 4.0, 0.01, 100.0, "1/s^2", false, "Att-SMC outer loop position gain";
+    AsmcKVel => "ASMC_K_VEL", Real, 4.0, 0.01, 100.0, "1/s", false, "Att-SMC outer loop velocity gain";
+    AsmcTiltMax => "ASMC_TILT_MAX", Real, 45.0, 1.0, 89.0, "deg", false, "Att-SMC largest tilt the outer loop commands";
+    AsmcLd1 => "ASMC_LD1", Real, 1.0, 0.01, 1000.0, "1/s", false, "Att-SMC observer gain l_d1 (forces d1)";
+    AsmcLd2 => "ASMC_LD2", Real, 1.0, 0.01, 1000.0, "1/s", false, "Att-SMC observer gain l_d2 (d_phi, d_theta)";
+    AsmcLd3 => "ASMC_LD3", Real, 10.0, 0.01, 1000.0, "1/s", false, "Att-SMC observer gain l_d3 (moments d_p, d_q)";
+    AsmcLd4 => "ASMC_LD4", Real, 1.0, 0.01, 1000.0, "1/s", false, "Att-SMC observer gain l_d4 (d_psi)";
+    AsmcLd5 => "ASMC_LD5", Real, 10.0, 0.01, 1000.0, "1/s", false, "Att-SMC observer gain l_d5 (moment d_r)";
     MpcXyVelMax => "MPC_XY_VEL_MAX", Real, 12.0, 0.5, 20.0, "m/s", false, "Horizontal speed limit of the reference";
     MpcXyCruise => "MPC_XY_CRUISE", Real, 5.0, 0.5, 20.0, "m/s", false, "Horizontal speed in Hold, Return, reposition (capped by MPC_XY_VEL_MAX)";
     MpcZVelMaxUp => "MPC_Z_VEL_MAX_UP", Real, 3.0, 0.5, 8.0, "m/s", false, "Climb speed limit";
@@ -374,7 +389,11 @@ mod tests {
     #[test]
     fn invalid_writes_are_refused_and_leave_the_old_value() {
         let mut t = ParamTable::new();
-        assert!(t.set(Param::CtlType, 4.0).is_err());
+        // One past the last law in the list of laws.
+        assert!(
+            t.set(Param::CtlType, f64::from(ControllerKind::CTL_TYPE_MAX + 1))
+                .is_err()
+        );
         assert!(t.set(Param::CtlType, 1.5).is_err());
         assert!(t.set(Param::SimMot1Eff, f64::NAN).is_err());
         assert!(t.set(Param::SimMot1Eff, 1.01).is_err());

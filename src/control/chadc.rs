@@ -332,7 +332,12 @@ impl Controller for Chadc {
         }
         self.u1_n = u1 + u1_dot * dt_s + 0.5 * u1_ddot * dt_s * dt_s;
         self.u1_dot_nps = u1_dot + u1_ddot * dt_s;
-        self.diag = ControlDiagnostics { d_hat, s_p, s_h };
+        self.diag = ControlDiagnostics {
+            d_hat,
+            s_p,
+            s_h,
+            ..ControlDiagnostics::default()
+        };
         Ok(out)
     }
 

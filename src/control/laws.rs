@@ -19,6 +19,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Controller;
+use super::att_smc::{self, AttSmcGains};
 use super::chadc::{self, Gains};
 use crate::plant::PlantParams;
 
@@ -97,6 +98,9 @@ controller_laws! {
     Smc = 2, "smc", "SMC", chadc::Chadc::boxed;
     /// Disturbance-observer-based feedback linearisation, all poles at -2 (DESIGN.md 2.7).
     Dofl = 3, "dofl", "DOFL", chadc::Chadc::boxed;
+    /// Our attitude sliding-mode law with the observer's estimates, under a position loop with
+    /// acceleration and force feed-forward (`att_smc.rs`, docs/control/attitude-smc.md).
+    AttSmc = 4, "att-smc", "Att-SMC", att_smc::AttSmc::boxed;
 }
 
 impl ControllerKind {
@@ -184,6 +188,8 @@ pub struct ControllerConfig {
     pub chadc: Gains,
     /// Gains of DOFL.
     pub dofl: Gains,
+    /// Gains of the attitude sliding-mode law (`att-smc`, and attitude targets flown directly).
+    pub att_smc: AttSmcGains,
     /// Boundary layer `phi` of `sat(S / phi)` on both surfaces (DESIGN.md 2.5).
     pub boundary_layer: f64,
     /// Below this thrust (N) `J_p J_a` counts as singular (Eq. 55) and the law refuses.
@@ -198,6 +204,7 @@ impl Default for ControllerConfig {
             kind: ControllerKind::ChadcSat,
             chadc: Gains::paper_chadc(),
             dofl: Gains::paper_dofl(),
+            att_smc: AttSmcGains::default(),
             boundary_layer: 0.1,
             min_thrust_n: 0.1,
             max_roll_rad: 80f64.to_radians(),
@@ -210,6 +217,7 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), String> {
         self.chadc.validate("controller.chadc")?;
         self.dofl.validate("controller.dofl")?;
+        self.att_smc.validate("controller.att_smc")?;
         if !(self.boundary_layer.is_finite() && self.boundary_layer > 0.0) {
             return Err(format!(
                 "controller.boundary_layer must be > 0, got {}",

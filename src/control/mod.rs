@@ -1,11 +1,16 @@
 //! Control: the disturbance observer (Eq. 30-37), CHADC (Eq. 38-53), the SMC and DOFL baselines
-//! (DESIGN.md 2.6-2.7) behind one small [`Controller`] interface, the list of laws and
+//! (DESIGN.md 2.6-2.7) and our attitude sliding-mode law (`att_smc.rs`, with its
+//! [`AttitudeTarget`]s) behind one small [`Controller`] interface, the list of laws and
 //! [`build`] (`laws.rs`), and the reference trajectory generator that turns setpoint steps into
 //! smooth references.
 //!
 //! Controllers are pure: they see the measured plant state, the reference and `dt`, never
 //! sockets, tokio or the wall clock.
 
+pub mod att_smc;
+pub use att_smc::{AttSmc, AttSmcGains, AttitudeSmc};
+pub mod attitude;
+pub use attitude::{AttitudeTarget, AxisTarget};
 pub mod chadc;
 pub use chadc::{Chadc, Gains, Switching};
 pub mod jacobians;
@@ -60,8 +65,10 @@ pub struct ControlDiagnostics {
     pub d_hat: [f64; 9],
     /// Position sliding surfaces `S_p` (Eq. 47).
     pub s_p: Vector3<f64>,
-    /// Heading sliding surface `S_h` (Eq. 38).
+    /// Heading sliding surface `S_h` (Eq. 38; for the attitude law its yaw surface).
     pub s_h: f64,
+    /// The attitude law's roll, pitch and yaw surfaces (zero for the CHADC family).
+    pub s_att: Vector3<f64>,
 }
 
 /// The output of one control tick: the commanded inputs `U = [U1 (N), U2, U3, U4 (N m)]`,
@@ -74,6 +81,9 @@ pub enum ControlError {
     /// `J_p J_a` is (near) singular: `U1 ~ 0` or `|phi| ~ 90 deg` (Eq. 55).
     #[error("J_p J_a is singular (U1 = {u1_n:.3} N, phi = {phi_rad:.3} rad; Eq. 55)")]
     Singular { u1_n: f64, phi_rad: f64 },
+    /// The measured state or the law's output is not finite.
+    #[error("the state or the control output is not finite")]
+    NonFinite,
 }
 
 /// A control law. Implementations hold their own internal states (the dynamic extension's

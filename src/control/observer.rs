@@ -84,6 +84,11 @@ impl Observer {
         d
     }
 
+    /// The internal state `z` (for linearising a closed loop that includes the observer).
+    pub fn z_mut(&mut self) -> &mut [f64; N_DIST] {
+        &mut self.z
+    }
+
     /// Advance `z` by `dt_s` (forward Euler) given the model's `f_y = f(x, u)` at the measured
     /// states: `z' = -l z - l beta (f_y + l y)`.
     #[inline]

@@ -446,6 +446,27 @@ mod tests {
         assert!(!v.status().crashed);
     }
 
+    /// The attitude sliding-mode law flies the whole flight when CTL_TYPE selects it before
+    /// arming: spool-up, lift-off, climb, hold, landing, with the live rotor limits and lag.
+    #[test]
+    fn att_smc_takes_off_holds_and_lands() {
+        let mut v = Vehicle::new(None, &VehicleConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(v.set_param(Param::CtlType, 4.0).is_ok());
+        assert!(v.set_param(Param::MisTakeoffAlt, 10.0).is_ok());
+        v.arm_and_take_off();
+        fly(&mut v, 16.0);
+        assert_eq!(v.status().ctl_type, 4);
+        let z = -v.status().pos_ned_m.z;
+        assert!((z - 10.0).abs() < 0.1, "altitude {z}");
+        assert_eq!(v.autopilot().mode(), FlightMode::Hold);
+        assert!(v.status().pos_ned_m.xy().norm() < 0.1);
+        v.command(VehicleCommand::Land { yaw_ned_rad: None });
+        fly(&mut v, 25.0);
+        assert_eq!(v.status().landed_state, LandedState::OnGround);
+        assert!(!v.status().armed);
+        assert!(!v.status().crashed);
+    }
+
     /// With a rotor off the vehicle cannot lift: the takeoff says so and lands (disarms) instead
     /// of reporting "engaged" and "complete" while sitting on the ground.
     #[test]
@@ -655,6 +676,15 @@ mod acceptance {
         let smc = gust_error(2.0, 10.0, 20.0);
         eprintln!("max error after the gust: SMC {smc:.3} m");
         assert!(smc > 1.0, "SMC error {smc} m");
+    }
+
+    /// CTL_TYPE selects the attitude sliding-mode law live, with the live rotor limits and lag:
+    /// it takes over the hover and holds the same gust and failure as CHADC sat does.
+    #[test]
+    fn att_smc_selected_live_holds_the_strongest_gust_within_0_3_m() {
+        let att = gust_error(4.0, 10.0, 20.0);
+        eprintln!("max error after the gust: Att-SMC {att:.3} m");
+        assert!(att < 0.3, "Att-SMC error {att} m");
     }
 }
 
