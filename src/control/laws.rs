@@ -90,13 +90,13 @@ macro_rules! controller_laws {
 }
 
 controller_laws! {
-    /// CHADC with `sat(S / phi)` switching (Eq. 38-53, DESIGN.md 2.5).
+    /// CHADC with `sat(S / phi)` switching (Eq. 38-53, docs/design.md 2.5).
     ChadcSat = 0, "chadc-sat", "CHADC sat", chadc::Chadc::boxed;
     /// CHADC with `sign(S)` switching.
     ChadcSign = 1, "chadc-sign", "CHADC sign", chadc::Chadc::boxed;
-    /// Sliding mode control without the observer (every estimate zero, `sign`; DESIGN.md 2.6).
+    /// Sliding mode control without the observer (every estimate zero, `sign`; docs/design.md 2.6).
     Smc = 2, "smc", "SMC", chadc::Chadc::boxed;
-    /// Disturbance-observer-based feedback linearisation, all poles at -2 (DESIGN.md 2.7).
+    /// Disturbance-observer-based feedback linearisation, all poles at -2 (docs/design.md 2.7).
     Dofl = 3, "dofl", "DOFL", chadc::Chadc::boxed;
     /// Our attitude sliding-mode law with the observer's estimates, under a position loop with
     /// acceleration and force feed-forward (`att_smc.rs`, docs/control/attitude-smc.md).
@@ -190,7 +190,7 @@ pub struct ControllerConfig {
     pub dofl: Gains,
     /// Gains of the attitude sliding-mode law (`att-smc`, and attitude targets flown directly).
     pub att_smc: AttSmcGains,
-    /// Boundary layer `phi` of `sat(S / phi)` on both surfaces (DESIGN.md 2.5).
+    /// Boundary layer `phi` of `sat(S / phi)` on both surfaces (docs/design.md 2.5).
     pub boundary_layer: f64,
     /// Below this thrust (N) `J_p J_a` counts as singular (Eq. 55) and the law refuses.
     pub min_thrust_n: f64,

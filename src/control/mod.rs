@@ -1,5 +1,5 @@
 //! Control: the disturbance observer (Eq. 30-37), CHADC (Eq. 38-53), the SMC and DOFL baselines
-//! (DESIGN.md 2.6-2.7) and our attitude sliding-mode law (`att_smc.rs`, with its
+//! (docs/design.md 2.6-2.7) and our attitude sliding-mode law (`att_smc.rs`, with its
 //! [`AttitudeTarget`]s) behind one small [`Controller`] interface, the list of laws and
 //! [`build`] (`laws.rs`), and the reference trajectory generator that turns setpoint steps into
 //! smooth references.
