@@ -1,4 +1,4 @@
-//! Per-step cost of the plant, the controller and the whole scenario-1 tick.
+//! Per-step cost of the plant, the controllers and the whole scenario-1 tick.
 
 use std::path::Path;
 
@@ -6,7 +6,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
 
 use chadc_sitl::config::Scenario;
-use chadc_sitl::control::{Chadc, Controller, ControllerConfig, Reference};
+use chadc_sitl::control::{AttSmc, Chadc, Controller, ControllerConfig, Reference};
 use chadc_sitl::plant::{EulerTrig, PlantParams, PlantState, rk4_step};
 use chadc_sitl::sim::{Drive, Sim};
 
@@ -42,6 +42,16 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             ctl.reset(&s, p.hover_thrust_n(), 0.0);
             std::hint::black_box(ctl.update(&s, &r, 0.001).expect("trimmed state is regular"))
+        })
+    });
+    c.bench_function("att_smc_update", |b| {
+        let mut ctl = AttSmc::new(&ControllerConfig::default(), &p);
+        let mut s = PlantState::at_rest(Vector3::new(0.1, -0.1, 10.05));
+        s.euler_rad = Vector3::new(0.02, -0.01, 0.03);
+        let r = Reference::hold(Vector3::new(0.0, 0.0, 10.0), 0.0);
+        b.iter(|| {
+            ctl.reset(&s, p.hover_thrust_n(), 0.0);
+            std::hint::black_box(ctl.update(&s, &r, 0.001).expect("finite state"))
         })
     });
     c.bench_function("scenario1_tick", |b| {

@@ -224,6 +224,21 @@ impl AttitudeSmc {
         if !x.is_finite() {
             return Err(ControlError::NonFinite);
         }
+        let d = self.estimates(x);
+        let thrust_axis = EulerTrig::new(&x.euler_rad).thrust_axis();
+        self.fly_with(x, axes, u1_n, &d, &thrust_axis, dt_s)
+    }
+
+    /// [`Self::fly`] with this tick's estimates `d` and thrust axis already computed.
+    fn fly_with(
+        &mut self,
+        x: &PlantState,
+        axes: &[AxisTarget; 3],
+        u1_n: f64,
+        d: &[f64; N_DIST],
+        thrust_axis: &Vector3<f64>,
+        dt_s: f64,
+    ) -> Result<ControlInputs, ControlError> {
         let u1 = if u1_n.is_finite() {
             u1_n.max(0.0)
         } else {
@@ -231,7 +246,6 @@ impl AttitudeSmc {
         };
         let pp = &self.plant;
         let inertia = [pp.ix_kgm2, pp.iy_kgm2, pp.iz_kgm2];
-        let d = self.estimates(x);
         // Kinematic (mismatched, Eq. 4) and moment (matched, Eq. 11) estimates per axis.
         let d_eta = [d[3], d[4], d[7]];
         let d_w = [d[5], d[6], d[8]];
@@ -273,8 +287,7 @@ impl AttitudeSmc {
         }
         let out = [u1, u[0], u[1], u[2]];
         // Advance the observer on the model f(x, u) (Eq. 16), as CHADC does.
-        let f1 = EulerTrig::new(&x.euler_rad).thrust_axis() * (u1 / pp.mass_kg)
-            - Vector3::new(0.0, 0.0, pp.gravity_mps2);
+        let f1 = thrust_axis * (u1 / pp.mass_kg) - Vector3::new(0.0, 0.0, pp.gravity_mps2);
         let r = &x.rates_radps;
         let f_y = [
             f1.x,
@@ -290,7 +303,7 @@ impl AttitudeSmc {
         self.observer.step(x, &f_y, dt_s);
         self.u1_n = u1;
         self.diag = ControlDiagnostics {
-            d_hat: d,
+            d_hat: *d,
             s_h: s[2],
             s_att: Vector3::from(s),
             ..ControlDiagnostics::default()
@@ -328,6 +341,8 @@ pub struct AttSmc {
     settings: AttSmcSettings,
     inner: AttitudeSmc,
     plant: PlantParams,
+    /// `tan(max_tilt_deg)`.
+    tan_max_tilt: f64,
 }
 
 impl AttSmc {
@@ -338,6 +353,7 @@ impl AttSmc {
             settings,
             inner: AttitudeSmc::new(&settings.gains, plant),
             plant: *plant,
+            tan_max_tilt: settings.gains.max_tilt_deg.to_radians().tan(),
         }
     }
 
@@ -367,6 +383,7 @@ impl AttSmc {
         x: &PlantState,
         r: &Reference,
         d1_n: Vector3<f64>,
+        thrust_axis: &Vector3<f64>,
     ) -> ([AxisTarget; 3], f64) {
         let g = &self.settings.gains;
         let (m, g0) = (self.plant.mass_kg, self.plant.gravity_mps2);
@@ -378,7 +395,7 @@ impl AttSmc {
         let mut f = (a + Vector3::new(0.0, 0.0, g0)) * m;
         // Vertical first: never point the thrust down or sideways past the tilt limit.
         f.z = f.z.max(min_f);
-        let max_xy = f.z * g.max_tilt_deg.to_radians().tan();
+        let max_xy = f.z * self.tan_max_tilt;
         let xy = f.xy().norm();
         let tilt_limited = xy > max_xy;
         if tilt_limited {
@@ -393,8 +410,7 @@ impl AttSmc {
         let fy = -s_psi * f.x + c_psi * f.y;
         let theta_d = fx.atan2(f.z);
         let phi_d = (-fy).atan2(fx.hypot(f.z));
-        let thrust_axis = EulerTrig::new(&x.euler_rad).thrust_axis();
-        let u1 = f.dot(&thrust_axis).max(min_f);
+        let u1 = f.dot(thrust_axis).max(min_f);
         // Rate feed-forward: about hover theta_d ~ a_x / g, phi_d ~ -a_y / g in the heading
         // frame, so their rates follow from a' = x_1d^(3) - k_pos e_p2 - k_vel e_p3, with the
         // estimated acceleration error e_p3 = f1 + d_hat_1 / m - x_1d'' of Eq. 48. Their
@@ -447,8 +463,9 @@ impl Controller for AttSmc {
             return Err(ControlError::NonFinite);
         }
         let d = self.inner.estimates(x);
-        let (axes, u1) = self.attitude_target(x, r, Vector3::new(d[0], d[1], d[2]));
-        self.inner.fly(x, &axes, u1, dt_s)
+        let thrust_axis = EulerTrig::new(&x.euler_rad).thrust_axis();
+        let (axes, u1) = self.attitude_target(x, r, Vector3::new(d[0], d[1], d[2]), &thrust_axis);
+        self.inner.fly_with(x, &axes, u1, &d, &thrust_axis, dt_s)
     }
 
     fn thrust_state(&self) -> (f64, f64) {
