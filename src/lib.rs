@@ -32,4 +32,6 @@ pub mod plant;
 pub mod report;
 pub mod runner;
 pub mod sim;
+#[cfg(test)]
+pub(crate) mod testutil;
 pub mod time;

@@ -1184,7 +1184,7 @@ pub(crate) mod tests {
 
     #[test]
     fn mangled_plan_files_error_instead_of_panicking() {
-        let mut rng = crate::autopilot::mission_exec::tests::Lcg(3);
+        let mut rng = crate::testutil::Lcg(3);
         let sources = [
             std::fs::read_to_string(
                 Path::new(env!("CARGO_MANIFEST_DIR")).join("mission/plans/survey.plan"),
