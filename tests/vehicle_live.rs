@@ -411,9 +411,9 @@ fn qgc_style_takeoff_then_offboard_stream_and_loss_to_hold() {
     assert!(hold.is_some(), "stream loss falls back to Hold");
 }
 
-fn mission_item(seq: u16, command: MavCmd, north_m: f64, alt_m: f32) -> MavMessage {
+fn mission_item(seq: u16, command: MavCmd, north_m: f64, alt_m: f32) -> MISSION_ITEM_INT_DATA {
     let lat = HOME_LAT + (north_m / 6_371_000.0).to_degrees();
-    MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
         param1: 0.0,
         param2: 0.0,
         param3: 0.0,
@@ -429,7 +429,7 @@ fn mission_item(seq: u16, command: MavCmd, north_m: f64, alt_m: f32) -> MavMessa
         current: u8::from(seq == 0),
         autocontinue: 1,
         mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    })
+    }
 }
 
 #[test]
@@ -442,34 +442,7 @@ fn uploaded_mission_flies_takeoff_waypoint_land_and_completes() {
         mission_item(2, MavCmd::MAV_CMD_NAV_LAND, 12.0, 0.0),
     ];
     // Upload: COUNT, then answer each MISSION_REQUEST_INT until the ACK.
-    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: items.len() as u16,
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-        opaque_id: 0,
-    });
-    v.send(&count);
-    let mut acked = None;
-    let end = Instant::now() + Duration::from_secs(15);
-    while Instant::now() < end && acked.is_none() {
-        let mut asked = None;
-        acked = v
-            .until(Duration::from_millis(300), |rx| match &rx.msg {
-                Some(MavMessage::MISSION_REQUEST_INT(r)) => {
-                    asked = Some(r.seq);
-                    Some(None)
-                }
-                Some(MavMessage::MISSION_ACK(a)) => Some(Some(a.mavtype)),
-                _ => None,
-            })
-            .flatten();
-        if let Some(seq) = asked
-            && let Some(item) = items.get(usize::from(seq))
-        {
-            v.send(item);
-        }
-    }
+    let (acked, _asked) = v.upload(&items);
     assert_eq!(
         acked,
         Some(MavMissionResult::MAV_MISSION_ACCEPTED),

@@ -378,17 +378,13 @@ mod tests {
         let mut unknown = good.clone();
         unknown[7] = 0x55; // message id 0x55 with a CRC for HEARTBEAT: refused
         cases.push(unknown);
-        let mut x: u32 = 12345;
+        let mut rng = crate::testutil::Lcg(12345);
         for _ in 0..200 {
-            let len = (x % 600) as usize;
+            let len = (rng.next() % 600) as usize;
             let mut v = Vec::with_capacity(len);
             for _ in 0..len {
-                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                v.push(if x.is_multiple_of(7) {
-                    0xFD
-                } else {
-                    (x >> 16) as u8
-                });
+                let r = rng.next();
+                v.push(if r.is_multiple_of(7) { 0xFD } else { r as u8 });
             }
             cases.push(v);
         }

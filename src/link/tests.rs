@@ -478,18 +478,16 @@ fn hostile_datagrams_get_no_answer_and_change_nothing() {
     let mut v = TestVehicle::new();
     let mut link = Link::new(LinkKind::Gcs, 1);
     let mut out = Outbox::new();
-    let mut x: u64 = 7;
+    let mut rng = crate::testutil::Lcg(7);
     for i in 0..2000 {
         let len = (i * 37) % 700;
         let d: Vec<u8> = (0..len)
             .map(|_| {
-                x = x
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                if x.is_multiple_of(5) {
+                let r = rng.next();
+                if rng.0.is_multiple_of(5) {
                     0xFD
                 } else {
-                    (x >> 33) as u8
+                    r as u8
                 }
             })
             .collect();
@@ -529,13 +527,7 @@ fn fence_and_rally_lists_round_trip_through_the_link() {
     let mut v = TestVehicle::new();
     let mut link = Link::new(LinkKind::Gcs, 1);
     let fence = MavMissionType::MAV_MISSION_TYPE_FENCE;
-    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-        count: 1,
-        target_system: 1,
-        target_component: 1,
-        mission_type: fence,
-        ..MISSION_COUNT_DATA::DEFAULT
-    });
+    let count = mission::testutil::count_msg(1, fence);
     let r = exchange(&mut link, &mut v, &count, MavlinkVersion::V2);
     assert!(
         matches!(&r[..], [MavMessage::MISSION_REQUEST_INT(q)] if q.seq == 0 && q.mission_type == fence),

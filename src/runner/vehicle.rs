@@ -728,18 +728,7 @@ mod mission_flight {
     use crate::plan::MissionItem;
 
     fn item(command: u16, north_m: f64, alt: f32) -> MissionItem {
-        let home = crate::frames::Geodetic::default();
-        let g = frames::ned_to_geodetic(&home, Vector3::new(north_m, 0.0, 0.0));
-        MissionItem {
-            command,
-            frame: 3,
-            params: [0.0, 0.0, 0.0, f32::NAN],
-            x: (g.lat_deg * 1e7).round() as i32,
-            y: (g.lon_deg * 1e7).round() as i32,
-            z: alt,
-            autocontinue: 1,
-            current: 0,
-        }
+        crate::testutil::item_at(command, north_m, 0.0, alt, [0.0, 0.0, 0.0, f32::NAN])
     }
 
     #[test]

@@ -250,3 +250,114 @@ impl Vehicle {
         })
     }
 }
+
+/// The mission transfers a ground station runs (MISSION_REQUEST and MISSION_ITEM are deprecated
+/// in the dialect; refusing and sending them is the point).
+#[allow(deprecated)]
+impl Vehicle {
+    /// Upload `items` by hand: COUNT, then each requested item, until the vehicle's MISSION_ACK.
+    /// Returns the ACK result and the sequence numbers the vehicle asked for (all by
+    /// MISSION_REQUEST_INT; a legacy MISSION_REQUEST fails the test).
+    pub fn upload(
+        &mut self,
+        items: &[MISSION_ITEM_INT_DATA],
+    ) -> (Option<MavMissionResult>, Vec<u16>) {
+        self.send(&MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }));
+        let mut asked = Vec::new();
+        let end = Instant::now() + Duration::from_secs(15);
+        while Instant::now() < end {
+            let got = self.until_msg(Duration::from_millis(300), |m| match m {
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    assert_eq!(
+                        r.mission_type,
+                        MavMissionType::MAV_MISSION_TYPE_MISSION,
+                        "mission_type echoed"
+                    );
+                    assert_eq!((r.target_system, r.target_component), GCS_ID);
+                    Some(Err(r.seq))
+                }
+                MavMessage::MISSION_REQUEST(r) => {
+                    panic!(
+                        "the vehicle asked with a legacy MISSION_REQUEST (seq {})",
+                        r.seq
+                    )
+                }
+                MavMessage::MISSION_ACK(a) => Some(Ok(a.mavtype)),
+                _ => None,
+            });
+            match got {
+                Some(Ok(result)) => return (Some(result), asked),
+                Some(Err(seq)) => {
+                    asked.push(seq);
+                    if let Some(item) = items.get(usize::from(seq)) {
+                        self.send(&MavMessage::MISSION_ITEM_INT(item.clone()));
+                    }
+                }
+                None => {}
+            }
+        }
+        (None, asked)
+    }
+
+    /// Download the mission: REQUEST_LIST, then each item (by MISSION_REQUEST_INT, or by the
+    /// legacy MISSION_REQUEST for the seqs in `legacy`), then ACK.
+    pub fn download(&mut self, legacy: &[u16]) -> Option<Vec<MISSION_ITEM_INT_DATA>> {
+        self.send(&MavMessage::MISSION_REQUEST_LIST(
+            MISSION_REQUEST_LIST_DATA {
+                target_system: 1,
+                target_component: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            },
+        ));
+        let count = self.until_msg(Duration::from_secs(5), |m| match m {
+            MavMessage::MISSION_COUNT(c) => Some(c.count),
+            _ => None,
+        })?;
+        let mut items = Vec::new();
+        for seq in 0..count {
+            let mut got = None;
+            for _attempt in 0..5 {
+                if legacy.contains(&seq) {
+                    self.send(&MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                        seq,
+                        target_system: 1,
+                        target_component: 1,
+                        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                    }));
+                } else {
+                    self.send(&MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                        seq,
+                        target_system: 1,
+                        target_component: 1,
+                        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                    }));
+                }
+                got = self.until_msg(Duration::from_millis(500), |m| match m {
+                    MavMessage::MISSION_ITEM_INT(i) if i.seq == seq => Some(i.clone()),
+                    MavMessage::MISSION_ITEM(i) => {
+                        panic!("answered with a float MISSION_ITEM (seq {})", i.seq)
+                    }
+                    _ => None,
+                });
+                if got.is_some() {
+                    break;
+                }
+            }
+            items.push(got?);
+        }
+        self.send(&MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: 1,
+            target_component: 1,
+            mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }));
+        Some(items)
+    }
+}
