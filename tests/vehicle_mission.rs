@@ -271,3 +271,82 @@ fn upload_download_bitwise_fly_every_item_in_order_then_clear() {
     });
     assert_eq!(no_mission, Some(MissionState::MISSION_STATE_NO_MISSION));
 }
+
+/// Every MISSION_CURRENT (seq, total, state) the vehicle sends within `window`.
+fn mission_currents(v: &mut Vehicle, window: Duration) -> Vec<(u16, u16, MissionState)> {
+    let mut seen = Vec::new();
+    let _ = v.until_msg(window, |m| {
+        if let MavMessage::MISSION_CURRENT(c) = m {
+            seen.push((c.seq, c.total, c.mission_state));
+        }
+        None::<()>
+    });
+    seen
+}
+
+/// A set-current (by DO_SET_MISSION_CURRENT and by MISSION_SET_CURRENT) is announced once and
+/// stays: no MISSION_CURRENT after it goes back to the old seq before the executor has heard of
+/// it (it used to send 0, 6, 0, 6 within a few ms). An upload likewise never reports the old
+/// plan's state with the new plan's total.
+#[test]
+fn mission_current_never_steps_back_after_a_set_current_or_an_upload() {
+    let mut v = Vehicle::start(1.0);
+    assert!(
+        v.until_msg(Duration::from_secs(10), |m| matches!(
+            m,
+            MavMessage::HEARTBEAT(_)
+        )
+        .then_some(()))
+            .is_some(),
+        "heartbeat"
+    );
+    let plan = flight_plan();
+    let total = plan.len() as u16;
+    let (result, _) = v.upload(&plan);
+    assert_eq!(result, Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+    // From the ACK on: the new plan, not started, at seq 0 (the 1 Hz stream shows it too).
+    let after_upload = mission_currents(&mut v, Duration::from_millis(1_500));
+    assert!(!after_upload.is_empty(), "MISSION_CURRENT streams at 1 Hz");
+    assert!(
+        after_upload
+            .iter()
+            .all(|c| *c == (0, total, MissionState::MISSION_STATE_NOT_STARTED)),
+        "{after_upload:?}"
+    );
+
+    let target = total - 2;
+    assert_eq!(
+        v.command(
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+            [f32::from(target), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            Duration::from_secs(5)
+        ),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    // The reply follows the ACK; the mission is not started, so nothing moves it after that.
+    let seqs: Vec<u16> = mission_currents(&mut v, Duration::from_millis(2_500))
+        .iter()
+        .map(|c| c.0)
+        .collect();
+    assert!(seqs.len() >= 2, "the reply and the 1 Hz stream: {seqs:?}");
+    assert!(seqs.iter().all(|s| *s == target), "{seqs:?}");
+
+    // MISSION_SET_CURRENT (QGC, MAVSDK): the stream may still show the old seq before the
+    // message is handled, never after the new one appeared.
+    v.send(&MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+        seq: 1,
+        target_system: 1,
+        target_component: 1,
+    }));
+    let seqs: Vec<u16> = mission_currents(&mut v, Duration::from_millis(2_500))
+        .iter()
+        .map(|c| c.0)
+        .collect();
+    let first = seqs.iter().position(|s| *s == 1);
+    assert!(
+        first.is_some_and(
+            |k| seqs[k..].iter().all(|s| *s == 1) && seqs[..k].iter().all(|s| *s == target)
+        ),
+        "{seqs:?}"
+    );
+}

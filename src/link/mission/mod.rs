@@ -335,6 +335,11 @@ impl MissionProtocol {
     /// `MISSION_CURRENT` was pushed onto `out` (the spec wants one on every change; the 1 Hz
     /// stream uses [`Self::mission_current`]). `mission_mode`: 0 unknown, 1 in mission mode,
     /// 2 suspended (not in mission mode).
+    ///
+    /// A report made while a new plan or a set-current is still waiting in
+    /// [`Self::take_events`] is ignored: the executor has not heard of it yet, so its progress
+    /// is the old plan's, and taking it would announce the old seq (or state) between the new
+    /// one and the executor's confirmation (MISSION_CURRENT 0, 6, 0, 6 after a set-current).
     pub fn set_execution(
         &mut self,
         current_seq: u16,
@@ -342,6 +347,9 @@ impl MissionProtocol {
         mission_mode: u8,
         out: &mut Vec<MavMessage>,
     ) -> bool {
+        if self.executor_behind() {
+            return false;
+        }
         let state = if self.lists[0].is_empty() {
             MissionState::MISSION_STATE_NO_MISSION
         } else {
@@ -525,6 +533,17 @@ impl MissionProtocol {
                 out,
             );
         }
+    }
+
+    /// A change the executor must apply first (a new flight plan, a set-current) is waiting in
+    /// the events.
+    fn executor_behind(&self) -> bool {
+        self.events.iter().any(|e| match e {
+            MissionEvent::Replaced { mission_type, .. }
+            | MissionEvent::Cleared { mission_type } => *mission_type == MissionType::Mission,
+            MissionEvent::SetCurrent { .. } => true,
+            MissionEvent::UploadFailed { .. } => false,
+        })
     }
 
     fn for_us(&self, target_system: u8, target_component: u8) -> bool {

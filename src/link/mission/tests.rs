@@ -599,6 +599,8 @@ fn set_current_by_message_and_by_command() {
 fn execution_report_emits_mission_current_only_on_change() {
     let mut p = MissionProtocol::new(VEHICLE);
     upload(&mut p, 0, GCS, &mission(2), T_MISSION);
+    // The vehicle hands the new plan to the executor before the executor reports.
+    p.take_events();
     let mut out = Vec::new();
     assert!(p.set_execution(1, MissionState::MISSION_STATE_ACTIVE, 1, &mut out));
     assert!(!p.set_execution(1, MissionState::MISSION_STATE_ACTIVE, 1, &mut out));
@@ -859,4 +861,83 @@ fn random_hostile_traffic_never_panics_and_replies_echo_the_type() {
         p.take_events();
     }
     assert!(p.generation() > 0, "some uploads or clears happened");
+}
+
+/// Until the vehicle has taken the set-current (or the new plan) to the executor, the
+/// executor's reports are the old plan's progress: they must not undo the announced seq.
+#[test]
+fn reports_before_the_executor_heard_of_a_change_are_ignored() {
+    let mut p = MissionProtocol::new(VEHICLE);
+    upload(&mut p, 0, GCS, &mission(4), T_MISSION);
+    let mut out = Vec::new();
+    let not_started = MissionState::MISSION_STATE_NOT_STARTED;
+    // The executor still runs the empty plan: NO_MISSION at 0.
+    assert!(!p.set_execution(0, MissionState::MISSION_STATE_NO_MISSION, 2, &mut out));
+    assert!(out.is_empty(), "{out:?}");
+    p.take_events();
+    assert!(
+        p.set_execution(0, not_started, 2, &mut out),
+        "taken: mission_mode becomes known"
+    );
+    out.clear();
+
+    assert_eq!(
+        p.command_set_current(6.0, 0.0, &mut out),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    p.handle(
+        0,
+        GCS,
+        &MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+            seq: 5,
+            target_system: 1,
+            target_component: 1,
+        }),
+        &mut out,
+    );
+    // Not yet delivered: the executor's 0 is stale.
+    assert!(!p.set_execution(0, not_started, 2, &mut out));
+    let seqs = |out: &[MavMessage]| -> Vec<u16> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::MISSION_CURRENT(c) => Some(c.seq),
+                _ => None,
+            })
+            .collect()
+    };
+    assert_eq!(seqs(&out), vec![6, 5]);
+    assert_eq!(p.current_seq(), 5);
+    assert_eq!(p.mission_current(), out[1]);
+    // Delivered (in order: 6 then 5); the executor's report confirms 5 and later progress counts.
+    assert_eq!(p.take_events().len(), 2);
+    out.clear();
+    assert!(!p.set_execution(5, not_started, 2, &mut out));
+    assert!(p.set_execution(6, MissionState::MISSION_STATE_ACTIVE, 1, &mut out));
+    assert_eq!(seqs(&out), vec![6]);
+    // A failed upload is not a change the executor must apply.
+    p.handle(0, GCS, &count_msg(3, T_MISSION), &mut out);
+    p.handle(
+        0,
+        GCS,
+        &count_msg(3, MavMissionType::MAV_MISSION_TYPE_ALL),
+        &mut out,
+    );
+    p.handle(
+        1,
+        GCS,
+        &MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: 1,
+            target_component: 1,
+            mavtype: MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+            mission_type: T_MISSION,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    assert!(matches!(
+        p.take_events()[..],
+        [MissionEvent::UploadFailed { .. }]
+    ));
+    out.clear();
+    assert!(p.set_execution(7, MissionState::MISSION_STATE_ACTIVE, 1, &mut out));
 }
