@@ -281,3 +281,6 @@ pub fn parse(item: &MissionItem) -> PlannedItem {
         autocontinue: item.autocontinue != 0,
     }
 }
+
+#[cfg(test)]
+mod tests;
