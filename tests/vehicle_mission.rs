@@ -142,15 +142,7 @@ fn flight_plan() -> Vec<MISSION_ITEM_INT_DATA> {
 #[test]
 fn upload_download_bitwise_fly_every_item_in_order_then_clear() {
     let mut v = Vehicle::start(6.0);
-    assert!(
-        v.until_msg(Duration::from_secs(10), |m| matches!(
-            m,
-            MavMessage::HEARTBEAT(_)
-        )
-        .then_some(()))
-            .is_some(),
-        "heartbeat"
-    );
+    assert!(v.heartbeat(Duration::from_secs(10)).is_some(), "heartbeat");
     let plan = flight_plan();
 
     // Upload: accepted after every item was asked for once, in order.
@@ -291,15 +283,7 @@ fn mission_currents(v: &mut Vehicle, window: Duration) -> Vec<(u16, u16, Mission
 #[test]
 fn mission_current_never_steps_back_after_a_set_current_or_an_upload() {
     let mut v = Vehicle::start(1.0);
-    assert!(
-        v.until_msg(Duration::from_secs(10), |m| matches!(
-            m,
-            MavMessage::HEARTBEAT(_)
-        )
-        .then_some(()))
-            .is_some(),
-        "heartbeat"
-    );
+    assert!(v.heartbeat(Duration::from_secs(10)).is_some(), "heartbeat");
     let plan = flight_plan();
     let total = plan.len() as u16;
     let (result, _) = v.upload(&plan);

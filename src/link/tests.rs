@@ -6,6 +6,7 @@ use crate::autopilot::FlightMode;
 use crate::autopilot::{Autopilot, VehicleView};
 use crate::frames::Geodetic;
 use mavlink::{MavHeader, MavlinkVersion};
+use mission::testutil::{request_int_msg, request_list_msg};
 
 struct TestVehicle {
     ap: Autopilot,
@@ -424,11 +425,7 @@ fn set_message_interval_and_streams_and_mission_list() {
             "{want}"
         );
     }
-    let m = MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-        target_system: 1,
-        target_component: 1,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    });
+    let m = request_list_msg(MavMissionType::MAV_MISSION_TYPE_MISSION);
     let r = exchange(&mut link, &mut v, &m, MavlinkVersion::V2);
     assert!(
         matches!(&r[0], MavMessage::MISSION_COUNT(c) if c.count == 0 && c.target_system == 255)
@@ -551,13 +548,7 @@ fn fence_and_rally_lists_round_trip_through_the_link() {
         matches!(&r[..], [MavMessage::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED && a.mission_type == fence),
         "{r:?}"
     );
-    let list = |t| {
-        MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: t,
-        })
-    };
+    let list = |t| request_list_msg(t);
     let r = exchange(&mut link, &mut v, &list(fence), MavlinkVersion::V2);
     assert!(
         matches!(&r[..], [MavMessage::MISSION_COUNT(c)] if c.count == 1 && c.mission_type == fence),
@@ -583,12 +574,7 @@ fn fence_and_rally_lists_round_trip_through_the_link() {
         matches!(&r[..], [MavMessage::MISSION_COUNT(c)] if c.count == 0 && c.mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY),
         "{r:?}"
     );
-    let req = MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-        seq: 0,
-        target_system: 1,
-        target_component: 1,
-        mission_type: fence,
-    });
+    let req = request_int_msg(0, fence);
     let r = exchange(&mut link, &mut v, &req, MavlinkVersion::V2);
     assert!(
         matches!(&r[..], [MavMessage::MISSION_ITEM_INT(i)] if i.x == 473_977_420 && i.param1 == 4.0 && i.mission_type == fence),

@@ -560,15 +560,23 @@ impl MissionExecutor {
                 hold_s,
                 acceptance_radius_m,
                 yaw_ned_rad,
-            } => self.waypoint(position, hold_s, acceptance_radius_m, yaw_ned_rad, vehicle),
-            C::PlainWaypoint { position } => self.waypoint(position, 0.0, None, None, vehicle),
+            } => self.fly_to(
+                position,
+                acceptance_radius_m,
+                yaw_ned_rad,
+                Hold::ThenContinue(hold_s),
+                vehicle,
+            ),
+            C::PlainWaypoint { position } => {
+                self.fly_to(position, None, None, Hold::ThenContinue(0.0), vehicle)
+            }
             C::LoiterTime { position, hold_s } => {
-                self.loiter(position, Some(hold_s), None, vehicle)
+                self.fly_to(position, None, None, Hold::ThenContinue(hold_s), vehicle)
             }
             C::LoiterUnlimited {
                 position,
                 yaw_ned_rad,
-            } => self.loiter(position, None, yaw_ned_rad, vehicle),
+            } => self.fly_to(position, None, yaw_ned_rad, Hold::Forever, vehicle),
             C::Takeoff {
                 position,
                 yaw_ned_rad,
@@ -590,13 +598,14 @@ impl MissionExecutor {
         false
     }
 
-    /// NAV_WAYPOINT, and the items flown as one.
-    fn waypoint(
+    /// NAV_WAYPOINT, the loiters and the items flown as a waypoint: fly to the point (default
+    /// acceptance radius and yaw along the leg unless the item gives them), then hold.
+    fn fly_to(
         &self,
         position: ItemPosition,
-        hold_s: f64,
         acceptance_radius_m: Option<f64>,
         yaw_ned_rad: Option<f64>,
+        hold: Hold,
         vehicle: &VehicleSnapshot,
     ) -> Start {
         let target = position.ned_m(&self.home);
@@ -606,26 +615,7 @@ impl MissionExecutor {
             target_ned_m: target,
             yaw_ned_rad: self.leg_yaw(yaw_ned_rad, target, vehicle),
             acceptance_m: acceptance_radius_m.unwrap_or(self.config.default_acceptance_radius_m),
-            hold: Hold::ThenContinue(hold_s),
-        })
-    }
-
-    /// NAV_LOITER_TIME (`hold_s` given) and NAV_LOITER_UNLIM (`None`: forever).
-    fn loiter(
-        &self,
-        position: ItemPosition,
-        hold_s: Option<f64>,
-        yaw_ned_rad: Option<f64>,
-        vehicle: &VehicleSnapshot,
-    ) -> Start {
-        let target = position.ned_m(&self.home);
-        Start::Fly(Leg {
-            nav: Nav::Position,
-            phase: Phase::Approach,
-            target_ned_m: target,
-            yaw_ned_rad: self.leg_yaw(yaw_ned_rad, target, vehicle),
-            acceptance_m: self.config.default_acceptance_radius_m,
-            hold: hold_s.map_or(Hold::Forever, Hold::ThenContinue),
+            hold,
         })
     }
 

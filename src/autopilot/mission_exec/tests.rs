@@ -8,6 +8,22 @@ fn home() -> Geodetic {
     Geodetic::default()
 }
 
+/// An executor with `items` loaded (default config, default home).
+fn loaded(items: &[MissionItem]) -> MissionExecutor {
+    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
+    ex.load(items);
+    ex
+}
+
+/// Airborne at `pos_ned_m`, facing north.
+fn airborne(pos_ned_m: Vector3<f64>) -> VehicleSnapshot {
+    VehicleSnapshot {
+        pos_ned_m,
+        yaw_ned_rad: 0.0,
+        landed: false,
+    }
+}
+
 fn square() -> Vec<MissionItem> {
     vec![
         at(cmd::NAV_TAKEOFF, 0.0, 0.0, 10.0, [0.0, 0.0, 0.0, NAN]),
@@ -22,14 +38,9 @@ fn square() -> Vec<MissionItem> {
 #[test]
 fn rtl_inside_the_acceptance_radius_flies_home_before_descending() {
     // Airborne at the return altitude, 1.5 m east of home: inside the 2 m acceptance radius.
-    let at_m = |e: f64| VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, e, -30.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let at_m = |e: f64| airborne(Vector3::new(0.0, e, -30.0));
     let rtl = [misc(cmd::NAV_RETURN_TO_LAUNCH, [0.0; 4])];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&rtl);
+    let mut ex = loaded(&rtl);
     assert!(ex.start(&at_m(1.5)));
     // Still 1.5 m off for 4 s: it keeps flying to home at altitude, no descent.
     for k in 0..200u64 {
@@ -43,8 +54,7 @@ fn rtl_inside_the_acceptance_radius_flies_home_before_descending() {
     assert!(sp.pos_ned_m.norm() < 1e-9, "lands at home");
 
     // A vehicle that cannot get closer than 1.5 m descends after 5 s inside the radius.
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&rtl);
+    let mut ex = loaded(&rtl);
     assert!(ex.start(&at_m(1.5)));
     let kinds: Vec<SetpointKind> = (0..=300u64)
         .map(|k| ex.update(k * 20_000, &at_m(1.5)).unwrap().kind)
@@ -58,8 +68,7 @@ fn rtl_inside_the_acceptance_radius_flies_home_before_descending() {
 
 #[test]
 fn square_with_rtl_reaches_every_item_in_order_and_ends_landed() {
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&square());
+    let mut ex = loaded(&square());
     assert_eq!(ex.state(), MissionRunState::NotStarted);
     let mut sim = Sim::new();
     // Before start: nothing to fly.
@@ -104,11 +113,7 @@ fn waypoint_targets_are_ned_from_home_and_yaw_follows_the_leg() {
         at(cmd::NAV_WAYPOINT, 0.0, 0.0, 20.0, [0.0, 3.0, 0.0, 270.0]),
     ];
     ex.load(&items);
-    let v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     let sp = ex.update(0, &v).unwrap();
     assert!(
@@ -144,11 +149,7 @@ fn hold_time_keeps_the_item_current_until_it_expires() {
         at(cmd::NAV_WAYPOINT, 0.0, 0.0, 10.0, [2.0, 1.0, 0.0, NAN]),
         at(cmd::NAV_WAYPOINT, 10.0, 0.0, 10.0, [0.0; 4]),
     ]);
-    let v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     ex.update(1_000_000, &v);
     assert_eq!(
@@ -172,8 +173,7 @@ fn do_jump_repeats_the_loop_then_continues() {
         misc(cmd::DO_JUMP, [1.0, 2.0, 0.0, 0.0]),
         at(cmd::NAV_WAYPOINT, 0.0, 20.0, 10.0, [0.0; 4]),
     ];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
+    let mut ex = loaded(&items);
     let mut sim = Sim::new();
     ex.start(&sim.v);
     sim.run(&mut ex, 300.0);
@@ -202,13 +202,8 @@ fn speed_change_applies_to_later_legs_and_minus_two_restores_default() {
         misc(cmd::DO_CHANGE_SPEED, [1.0, -2.0, -1.0, 0.0]),
         at(cmd::NAV_WAYPOINT, 30.0, 0.0, 10.0, [0.0; 4]),
     ];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
-    let mut v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let mut ex = loaded(&items);
+    let mut v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     let mut speeds = Vec::new();
     for (i, n) in [0.0, 10.0, 20.0].iter().enumerate() {
@@ -230,13 +225,8 @@ fn unknown_items_are_skipped_with_an_event() {
         at(cmd::NAV_WAYPOINT, 5.0, 0.0, 10.0, [0.0; 4]),
         misc(cmd::NAV_DELAY, [-1.0, 12.0, 0.0, 0.0]),
     ];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
-    let v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let mut ex = loaded(&items);
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     ex.update(0, &v).unwrap();
     assert_eq!(ex.current_seq(), 1);
@@ -262,8 +252,7 @@ fn unknown_items_are_skipped_with_an_event() {
 
 #[test]
 fn pause_and_resume_fly_the_same_item() {
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&square());
+    let mut ex = loaded(&square());
     let mut sim = Sim::new();
     ex.start(&sim.v);
     sim.run(&mut ex, 8.0);
@@ -292,13 +281,8 @@ fn delay_and_loiter_time_wait_and_loiter_unlim_waits_forever() {
         at(cmd::NAV_LOITER_UNLIM, 0.0, 0.0, 10.0, [0.0; 4]),
         at(cmd::NAV_WAYPOINT, 5.0, 0.0, 10.0, [0.0; 4]),
     ];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
-    let v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let mut ex = loaded(&items);
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     ex.update(0, &v);
     ex.update(2_900_000, &v);
@@ -327,13 +311,8 @@ fn condition_yaw_turns_before_continuing() {
         misc(cmd::CONDITION_YAW, [45.0, 30.0, -1.0, 1.0]),
         at(cmd::NAV_WAYPOINT, 0.0, 0.0, 10.0, [0.0; 4]),
     ];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
-    let mut v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let mut ex = loaded(&items);
+    let mut v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     let sp = ex.update(0, &v).unwrap();
     assert!((sp.yaw_ned_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
@@ -359,11 +338,7 @@ fn autocontinue_zero_holds_after_arrival() {
     first.autocontinue = 0;
     let mut ex = MissionExecutor::new(ExecConfig::default(), home());
     ex.load(&[first, at(cmd::NAV_WAYPOINT, 5.0, 0.0, 10.0, [0.0; 4])]);
-    let v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&v);
     ex.update(0, &v);
     ex.update(600_000_000, &v);
@@ -374,14 +349,9 @@ fn autocontinue_zero_holds_after_arrival() {
 #[test]
 fn land_item_flies_over_the_point_then_descends() {
     let items = vec![at(cmd::NAV_LAND, 10.0, 0.0, 0.0, [0.0, 0.0, 0.0, NAN])];
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
+    let mut ex = loaded(&items);
     let mut sim = Sim::new();
-    sim.v = VehicleSnapshot {
-        pos_ned_m: Vector3::new(0.0, 0.0, -10.0),
-        yaw_ned_rad: 0.0,
-        landed: false,
-    };
+    sim.v = airborne(Vector3::new(0.0, 0.0, -10.0));
     ex.start(&sim.v);
     let sp = ex.update(0, &sim.v).unwrap();
     assert_eq!(sp.kind, SetpointKind::Position);
@@ -443,8 +413,7 @@ fn random_items_and_positions_never_yield_a_non_finite_setpoint() {
                 current: 0,
             })
             .collect();
-        let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-        ex.load(&items);
+        let mut ex = loaded(&items);
         let mut v = VehicleSnapshot {
             pos_ned_m: Vector3::zeros(),
             yaw_ned_rad: 0.0,
@@ -480,8 +449,7 @@ fn random_items_and_positions_never_yield_a_non_finite_setpoint() {
         }
     }
     // Near the end of time nothing overflows.
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&[at(
+    let mut ex = loaded(&[at(
         cmd::NAV_WAYPOINT,
         0.0,
         0.0,
@@ -505,8 +473,7 @@ fn waypoint_mission_started_on_the_ground_takes_off_first() {
         items.push(at(cmd::NAV_WAYPOINT, n, e, 10.0, [0.0, 1.0, 0.0, NAN]));
         items.push(misc(cmd::DO_CHANGE_SPEED, [1.0, 4.0, -1.0, 0.0]));
     }
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&items);
+    let mut ex = loaded(&items);
     let mut sim = Sim::new();
     ex.start(&sim.v);
     let sp = ex.update(0, &sim.v).unwrap();
@@ -530,8 +497,7 @@ fn waypoint_mission_started_on_the_ground_takes_off_first() {
 
 #[test]
 fn empty_mission_cannot_start() {
-    let mut ex = MissionExecutor::new(ExecConfig::default(), home());
-    ex.load(&[]);
+    let mut ex = loaded(&[]);
     assert_eq!(ex.state(), MissionRunState::NoMission);
     assert!(!ex.start(&VehicleSnapshot {
         pos_ned_m: Vector3::zeros(),

@@ -8,9 +8,9 @@ use crate::autopilot::mission_exec::MissionRunState;
 use crate::plan::cmd;
 use crate::testutil::mavsdk_mission as mission;
 use mavlink::dialects::common::{
-    MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
-    MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA,
-    MISSION_SET_CURRENT_DATA, MavCmd, MavFrame,
+    MISSION_CLEAR_ALL_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MISSION_SET_CURRENT_DATA, MavCmd,
+    MavFrame,
 };
 
 #[test]
@@ -242,17 +242,7 @@ fn download_round_trip_equals_upload_by_int_and_by_legacy_request() {
     );
     // Past the end.
     let mut out = Vec::new();
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-            seq: 8,
-            target_system: 1,
-            target_component: 1,
-            mission_type: T_MISSION,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &request_int_msg(8, T_MISSION), &mut out);
     assert_eq!(
         acks(&out),
         vec![(
@@ -320,16 +310,7 @@ fn fence_and_rally_are_separate_lists_and_mission_type_is_echoed() {
     ));
     // Clear only the fence; then clear all (type 255 echoed).
     let mut out = Vec::new();
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: fence_t,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &clear_msg(fence_t), &mut out);
     assert_eq!(
         acks(&out),
         vec![(
@@ -345,16 +326,7 @@ fn fence_and_rally_are_separate_lists_and_mission_type_is_echoed() {
     );
     out.clear();
     let all = MavMissionType::MAV_MISSION_TYPE_ALL;
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: all,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &clear_msg(all), &mut out);
     assert_eq!(
         acks(&out),
         vec![(MavMissionResult::MAV_MISSION_ACCEPTED, all, GCS.system_id)]
@@ -377,16 +349,7 @@ fn second_peer_is_denied_while_an_upload_runs() {
     p.handle(0, GCS, &count_msg(2, T_MISSION), &mut out);
     out.clear();
     p.handle(1, QGC, &count_msg(5, T_MISSION), &mut out);
-    p.handle(
-        2,
-        QGC,
-        &MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: T_MISSION,
-        }),
-        &mut out,
-    );
+    p.handle(2, QGC, &clear_msg(T_MISSION), &mut out);
     p.handle(3, QGC, &item_msg(0, &items[0], T_MISSION), &mut out);
     assert_eq!(
         acks(&out),
@@ -416,13 +379,7 @@ fn second_peer_is_denied_while_an_upload_runs() {
     p.handle(
         7,
         GCS,
-        &MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-            target_system: 1,
-            target_component: 1,
-            mavtype: MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
-            mission_type: T_MISSION,
-            opaque_id: 0,
-        }),
+        &ack_msg(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED, T_MISSION),
         &mut out,
     );
     assert_eq!(p.transfer_state(), TransferState::Idle);
@@ -518,16 +475,7 @@ fn set_current_by_message_and_by_command() {
     );
     upload(&mut p, 0, GCS, &mission(3), T_MISSION);
     p.take_events();
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
-            seq: 4,
-            target_system: 1,
-            target_component: 1,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &set_current_msg(4), &mut out);
     let MavMessage::MISSION_CURRENT(c) = &out[0] else {
         panic!("{out:?}")
     };
@@ -540,16 +488,7 @@ fn set_current_by_message_and_by_command() {
         }]
     );
     out.clear();
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
-            seq: 6,
-            target_system: 1,
-            target_component: 1,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &set_current_msg(6), &mut out);
     assert!(
         matches!(&out[0], MavMessage::STATUSTEXT(s) if s.severity == MavSeverity::MAV_SEVERITY_WARNING)
     );
@@ -885,16 +824,7 @@ fn reports_before_the_executor_heard_of_a_change_are_ignored() {
         p.command_set_current(6.0, 0.0, &mut out),
         MavResult::MAV_RESULT_ACCEPTED
     );
-    p.handle(
-        0,
-        GCS,
-        &MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
-            seq: 5,
-            target_system: 1,
-            target_component: 1,
-        }),
-        &mut out,
-    );
+    p.handle(0, GCS, &set_current_msg(5), &mut out);
     // Not yet delivered: the executor's 0 is stale.
     assert!(!p.set_execution(0, not_started, 2, &mut out));
     let seqs = |out: &[MavMessage]| -> Vec<u16> {
@@ -925,13 +855,7 @@ fn reports_before_the_executor_heard_of_a_change_are_ignored() {
     p.handle(
         1,
         GCS,
-        &MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-            target_system: 1,
-            target_component: 1,
-            mavtype: MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
-            mission_type: T_MISSION,
-            opaque_id: 0,
-        }),
+        &ack_msg(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED, T_MISSION),
         &mut out,
     );
     assert!(matches!(

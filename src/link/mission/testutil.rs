@@ -4,8 +4,9 @@
 #![allow(deprecated)]
 
 use mavlink::dialects::common::{
-    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
-    MISSION_REQUEST_LIST_DATA, MavMessage, MavMissionResult, MavMissionType,
+    MISSION_ACK_DATA, MISSION_CLEAR_ALL_DATA, MISSION_COUNT_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MISSION_SET_CURRENT_DATA, MavMessage,
+    MavMissionResult, MavMissionType,
 };
 
 use super::wire::{item_from_int, item_int_msg};
@@ -89,16 +90,7 @@ pub(crate) fn download(
     legacy: bool,
 ) -> Vec<MissionItem> {
     let mut out = Vec::new();
-    p.handle(
-        0,
-        from,
-        &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
-            target_system: 1,
-            target_component: 1,
-            mission_type: ty,
-        }),
-        &mut out,
-    );
+    p.handle(0, from, &request_list_msg(ty), &mut out);
     let MavMessage::MISSION_COUNT(c) = &out[0] else {
         panic!("expected MISSION_COUNT, got {out:?}")
     };
@@ -118,12 +110,7 @@ pub(crate) fn download(
                 mission_type: ty,
             })
         } else {
-            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                seq,
-                target_system: 1,
-                target_component: 1,
-                mission_type: ty,
-            })
+            request_int_msg(seq, ty)
         };
         p.handle(0, from, &req, &mut out);
         assert_eq!(out.len(), 1);
@@ -139,14 +126,56 @@ pub(crate) fn download(
     p.handle(
         0,
         from,
-        &MavMessage::MISSION_ACK(MISSION_ACK_DATA {
-            target_system: 1,
-            target_component: 1,
-            mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
-            mission_type: ty,
-            opaque_id: 0,
-        }),
+        &ack_msg(MavMissionResult::MAV_MISSION_ACCEPTED, ty),
         &mut out,
     );
     items
+}
+
+/// `MISSION_ACK(result)` for list `ty`, to the vehicle.
+pub(crate) fn ack_msg(result: MavMissionResult, ty: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+        target_system: 1,
+        target_component: 1,
+        mavtype: result,
+        mission_type: ty,
+        opaque_id: 0,
+    })
+}
+
+/// `MISSION_REQUEST_INT(seq)` for list `ty`, to the vehicle.
+pub(crate) fn request_int_msg(seq: u16, ty: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: 1,
+        target_component: 1,
+        mission_type: ty,
+    })
+}
+
+/// `MISSION_REQUEST_LIST` for list `ty`, to the vehicle.
+pub(crate) fn request_list_msg(ty: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: ty,
+    })
+}
+
+/// `MISSION_CLEAR_ALL` for list `ty`, to the vehicle.
+pub(crate) fn clear_msg(ty: MavMissionType) -> MavMessage {
+    MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+        target_system: 1,
+        target_component: 1,
+        mission_type: ty,
+    })
+}
+
+/// `MISSION_SET_CURRENT(seq)`, to the vehicle.
+pub(crate) fn set_current_msg(seq: u16) -> MavMessage {
+    MavMessage::MISSION_SET_CURRENT(MISSION_SET_CURRENT_DATA {
+        seq,
+        target_system: 1,
+        target_component: 1,
+    })
 }
