@@ -1,4 +1,4 @@
-//! The MAVLink mission protocol, vehicle side, as a sans-IO state machine (MAVLINK-NOTES.md
+//! The MAVLink mission protocol, vehicle side, as a sans-IO state machine (`docs/mavlink.md`
 //! section 5; mavlink.io "Mission Protocol").
 //!
 //! It owns the stored plans (mission, fence and rally: mission types 0, 1, 2, each up to
