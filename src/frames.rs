@@ -77,6 +77,12 @@ pub fn quaternion_from_euler_ned(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) ->
     ]
 }
 
+/// The rotation taking FRD body vectors to NED for MAVLink roll, pitch, yaw (ZYX:
+/// `R = Rz(yaw) Ry(pitch) Rx(roll)`); its transpose takes NED vectors into the body.
+pub fn rotation_frd_to_ned(euler_ned_rad: Vector3<f64>) -> nalgebra::Rotation3<f64> {
+    nalgebra::Rotation3::from_euler_angles(euler_ned_rad.x, euler_ned_rad.y, euler_ned_rad.z)
+}
+
 /// A geodetic position: latitude and longitude in degrees, altitude above mean sea level.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -151,5 +157,18 @@ mod tests {
         assert_eq!(q, [1.0, 0.0, 0.0, 0.0]);
         let q = quaternion_from_euler_ned(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         assert!((q[0] - q[3]).abs() < 1e-12 && (q[0] - 0.5f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn body_rotation_agrees_with_the_quaternion_and_turns_the_nose() {
+        let e = Vector3::new(0.2, -0.3, 2.0);
+        let r = rotation_frd_to_ned(e);
+        let [w, x, y, z] = quaternion_from_euler_ned(e.x, e.y, e.z);
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        assert!((r.matrix() - q.to_rotation_matrix().matrix()).norm() < 1e-12);
+        // Yaw 90 deg: the nose (body x) points east.
+        let east =
+            rotation_frd_to_ned(Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2)) * Vector3::x();
+        assert!((east - Vector3::y()).norm() < 1e-12);
     }
 }

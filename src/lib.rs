@@ -8,6 +8,7 @@
 //! - [`frames`]: the one conversion point between the paper's NWU/FLU frames and MAVLink's NED/FRD.
 //! - [`plant`]: the paper's nonlinear model (Eq. 1-12), the rotor model and RK4.
 //! - [`control`]: the observer (Eq. 30-37), CHADC (Eq. 38-53), the baselines, the [`control::Controller`] trait.
+//! - [`sensors`]: what the IMU, magnetometer, barometer and GPS read, from the true state (telemetry only).
 //!
 //! # Frames and units
 //!
@@ -31,6 +32,7 @@ pub mod plan;
 pub mod plant;
 pub mod report;
 pub mod runner;
+pub mod sensors;
 pub mod sim;
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -411,6 +411,16 @@ impl Sim {
         self.rotors.effectiveness()
     }
 
+    /// Actual rotor speeds `w_1..4` (rad/s) after the last step (with lag, the lagged speeds).
+    pub fn rotor_speeds_radps(&self) -> [f64; 4] {
+        self.rotors.speeds_squared().map(|s| s.max(0.0).sqrt())
+    }
+
+    /// The rotor speed limit (rad/s), `None` when unlimited.
+    pub fn rotor_max_speed_radps(&self) -> Option<f64> {
+        self.rotors.max_speed_radps()
+    }
+
     /// Replace the failure schedule, with its t = 0 at the current time (a scenario flown live).
     pub fn schedule_failures(&mut self, mut schedule: FailureSchedule) {
         schedule.shift(self.time.as_secs_f64());

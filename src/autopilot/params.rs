@@ -183,6 +183,30 @@ param_table! {
     SimMot2Eff => "SIM_MOT2_EFF", Real, 1.0, 0.0, 1.0, "", false, "Rotor 2 (right) effectiveness lambda_2";
     SimMot3Eff => "SIM_MOT3_EFF", Real, 1.0, 0.0, 1.0, "", false, "Rotor 3 (rear) effectiveness lambda_3";
     SimMot4Eff => "SIM_MOT4_EFF", Real, 1.0, 0.0, 1.0, "", false, "Rotor 4 (left) effectiveness lambda_4";
+    SimSensSeed => "SIM_SENS_SEED", Int, 1, i32::MIN, i32::MAX, "", false, "Sensor noise seed (ours; a change restarts every sensor's noise stream)";
+    SimAccNoise => "SIM_ACC_NOISE", Real, 0.1, 0.0, 10.0, "m/s^2", false, "Accelerometer white noise, 1 sigma per axis (ours; PX4 SIH's level)";
+    SimAccBiasX => "SIM_ACC_BIAS_X", Real, 0.0, -5.0, 5.0, "m/s^2", false, "Accelerometer bias, body x (FRD) (ours)";
+    SimAccBiasY => "SIM_ACC_BIAS_Y", Real, 0.0, -5.0, 5.0, "m/s^2", false, "Accelerometer bias, body y (ours)";
+    SimAccBiasZ => "SIM_ACC_BIAS_Z", Real, 0.0, -5.0, 5.0, "m/s^2", false, "Accelerometer bias, body z (ours)";
+    SimGyroNoise => "SIM_GYRO_NOISE", Real, 0.01, 0.0, 1.0, "rad/s", false, "Gyroscope white noise, 1 sigma per axis (ours; PX4 SIH's level)";
+    SimGyroBiasX => "SIM_GYRO_BIAS_X", Real, 0.0, -1.0, 1.0, "rad/s", false, "Gyroscope bias, body x (FRD) (ours)";
+    SimGyroBiasY => "SIM_GYRO_BIAS_Y", Real, 0.0, -1.0, 1.0, "rad/s", false, "Gyroscope bias, body y (ours)";
+    SimGyroBiasZ => "SIM_GYRO_BIAS_Z", Real, 0.0, -1.0, 1.0, "rad/s", false, "Gyroscope bias, body z (ours)";
+    SimMagNoise => "SIM_MAG_NOISE", Real, 0.02, 0.0, 1.0, "gauss", false, "Magnetometer white noise, 1 sigma per axis (ours; PX4's simulated magnetometer level)";
+    SimMagOffsetX => "SIM_MAG_OFFSET_X", Real, 0.0, -2.0, 2.0, "gauss", false, "Magnetometer offset, body x (FRD) (PX4 name)";
+    SimMagOffsetY => "SIM_MAG_OFFSET_Y", Real, 0.0, -2.0, 2.0, "gauss", false, "Magnetometer offset, body y (PX4 name)";
+    SimMagOffsetZ => "SIM_MAG_OFFSET_Z", Real, 0.0, -2.0, 2.0, "gauss", false, "Magnetometer offset, body z (PX4 name)";
+    SimMagRate => "SIM_MAG_RATE", Real, 50.0, 1.0, 1000.0, "Hz", false, "Magnetometer sample rate (ours; PX4 samples at 50 Hz)";
+    SimBaroNoise => "SIM_BARO_NOISE", Real, 1.0, 0.0, 1000.0, "Pa", false, "Barometer white noise, 1 sigma (ours; PX4's simulated barometer level)";
+    SimBaroOffP => "SIM_BARO_OFF_P", Real, 0.0, -10000.0, 10000.0, "Pa", false, "Barometer pressure offset (PX4 name)";
+    SimBaroOffT => "SIM_BARO_OFF_T", Real, 0.0, -50.0, 50.0, "degC", false, "Barometer temperature offset (PX4 name)";
+    SimBaroRate => "SIM_BARO_RATE", Real, 20.0, 1.0, 1000.0, "Hz", false, "Barometer sample rate (ours; PX4 samples at 20 Hz)";
+    SimGpsUsed => "SIM_GPS_USED", Int, 10, 0, 50, "", false, "GPS satellites reported; fewer than 4 give no fix (PX4 name)";
+    SimGpsRate => "SIM_GPS_RATE", Real, 8.0, 1.0, 20.0, "Hz", false, "GPS sample rate (ours; PX4's simulated GPS gives 8 Hz)";
+    SimGpsDelay => "SIM_GPS_DELAY", Real, 0.0, 0.0, 500.0, "ms", false, "Age of the state a GPS sample reports (ours; PX4's SIH has none)";
+    SimGpsNoiseH => "SIM_GPS_NOISE_H", Real, 0.5, 0.0, 100.0, "m", false, "GPS horizontal position white noise, 1 sigma per axis (ours)";
+    SimGpsNoiseV => "SIM_GPS_NOISE_V", Real, 0.8, 0.0, 100.0, "m", false, "GPS vertical position white noise, 1 sigma (ours)";
+    SimGpsNoiseS => "SIM_GPS_NOISE_S", Real, 0.05, 0.0, 10.0, "m/s", false, "GPS velocity white noise, 1 sigma per axis (ours)";
 }
 
 impl Param {

@@ -156,6 +156,11 @@ impl Rotors {
         self.s_actual = self.commanded_speeds(p, u);
     }
 
+    /// The speed limit (rad/s), `None` when unlimited.
+    pub fn max_speed_radps(&self) -> Option<f64> {
+        self.config.max_speed_radps
+    }
+
     /// Actual squared rotor speeds (rad^2/s^2), the last step's.
     pub fn speeds_squared(&self) -> [f64; 4] {
         self.s_actual

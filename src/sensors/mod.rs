@@ -1,0 +1,535 @@
+//! The sensor model: what the vehicle's accelerometer, gyroscope, magnetometer, barometer and GPS
+//! receiver would read, computed from the plant's true state once per tick.
+//!
+//! Pure and deterministic: no I/O, no clock (time comes in with the [`Truth`]), one seeded random
+//! stream per sensor, so the same seed and the same flight give the same samples bit for bit, and
+//! changing one sensor's rate leaves the other sensors' samples unchanged. A tick allocates
+//! nothing: the outputs are plain `Copy` structs, sample-and-hold between each sensor's samples,
+//! which the vehicle stores in its status for the telemetry streams.
+//!
+//! | sensor | model | rate |
+//! |---|---|---|
+//! | accelerometer | true specific force `a - g` in body FRD (`a` the velocity change over the tick, so ground contact is felt) + bias + white noise | every tick |
+//! | gyroscope | true body rates (FRD) + bias + white noise | every tick |
+//! | magnetometer | the Earth's field at home ([`geomag`]) rotated into the body + offset + white noise | `SIM_MAG_RATE` |
+//! | barometer | ISA pressure at the true altitude ([`atmosphere`]) + offset + white noise; ISA temperature + offset; pressure altitude from the measured pressure | `SIM_BARO_RATE` |
+//! | GPS | true position and velocity `SIM_GPS_DELAY` ago + white noise; 3D fix when `SIM_GPS_USED` >= 4 | `SIM_GPS_RATE` |
+//!
+//! Defaults follow PX4's SIH quadrotor and its simulated sensors: accelerometer noise 0.1 m/s^2
+//! and gyroscope noise 0.01 rad/s per axis (`sih.cpp`), magnetometer 0.02 gauss at 50 Hz
+//! (`sensor_mag_sim`), barometer 1 Pa at 20 Hz (`sensor_baro_sim`), GPS at 8 Hz with 10
+//! satellites and no delay (`sensor_gps_sim`; PX4's SIH documentation has the estimator's
+//! `EKF2_GPS_DELAY` set to 0 because the simulated GPS has none). GPS noise is white per sample
+//! (PX4's older GPS simulator; current PX4 uses a correlated random walk); its reported accuracy
+//! follows from the configured noise (`eph` = sqrt(2) sigma_h, `epv` = sigma_v), its HDOP/VDOP are
+//! PX4's fixed 0.7 / 1.1.
+//!
+//! The flight code does not read these samples: it flies on the true state.
+
+pub mod atmosphere;
+pub mod geomag;
+pub mod params;
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::frames::{self, Geodetic};
+
+/// Past states kept for the GPS delay: one per tick, so at a 1 kHz tick the longest delay that
+/// can be honoured is 1.023 s (the parameter allows 500 ms). A longer look-back reads the oldest.
+pub const GPS_HISTORY_LEN: usize = 1024;
+/// Fewer satellites than this give no fix (PX4's GPS simulator).
+pub const MIN_SATELLITES_FOR_FIX: u8 = 4;
+/// HDOP and VDOP with a fix (PX4's GPS simulator reports these constants).
+pub const HDOP_FIX: f64 = 0.7;
+/// VDOP with a fix.
+pub const VDOP_FIX: f64 = 1.1;
+/// Accuracies (m, m/s) and dilutions reported without a fix (PX4's GPS simulator).
+pub const NO_FIX_ACCURACY: f64 = 100.0;
+
+/// The true state at the end of a tick, in MAVLink frames (NED / FRD).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    /// Vehicle time (µs).
+    pub time_us: u64,
+    /// Position about home (m, NED).
+    pub pos_ned_m: Vector3<f64>,
+    /// Velocity (m/s, NED).
+    pub vel_ned_mps: Vector3<f64>,
+    /// Roll, pitch, yaw (rad, ZYX, FRD in NED).
+    pub euler_ned_rad: Vector3<f64>,
+    /// Body rates (rad/s, FRD).
+    pub rates_frd_radps: Vector3<f64>,
+    /// Home (the local frame's origin).
+    pub home: Geodetic,
+}
+
+/// Noise levels, biases and rates (the `SIM_*` sensor parameters, see [`params`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorConfig {
+    /// Seed of every sensor's random stream.
+    pub seed: u64,
+    /// Gravity the plant uses (m/s^2): the accelerometer at rest reads `-g` on body z.
+    pub gravity_mps2: f64,
+    /// Accelerometer white noise, 1 sigma per axis (m/s^2).
+    pub accel_noise_mps2: f64,
+    /// Accelerometer bias (m/s^2, FRD).
+    pub accel_bias_frd_mps2: Vector3<f64>,
+    /// Gyroscope white noise, 1 sigma per axis (rad/s).
+    pub gyro_noise_radps: f64,
+    /// Gyroscope bias (rad/s, FRD).
+    pub gyro_bias_frd_radps: Vector3<f64>,
+    /// Magnetometer white noise, 1 sigma per axis (gauss).
+    pub mag_noise_gauss: f64,
+    /// Magnetometer offset (gauss, FRD).
+    pub mag_offset_frd_gauss: Vector3<f64>,
+    /// Magnetometer sample rate (Hz).
+    pub mag_rate_hz: f64,
+    /// Barometer white noise, 1 sigma (Pa).
+    pub baro_noise_pa: f64,
+    /// Barometer pressure offset (Pa).
+    pub baro_offset_pa: f64,
+    /// Barometer temperature offset (degC).
+    pub baro_temp_offset_degc: f64,
+    /// Barometer sample rate (Hz).
+    pub baro_rate_hz: f64,
+    /// GPS sample rate (Hz).
+    pub gps_rate_hz: f64,
+    /// Age of the state a GPS sample reports (µs).
+    pub gps_delay_us: u64,
+    /// GPS horizontal position noise, 1 sigma per axis (m).
+    pub gps_noise_h_m: f64,
+    /// GPS vertical position noise, 1 sigma (m).
+    pub gps_noise_v_m: f64,
+    /// GPS velocity noise, 1 sigma per axis (m/s).
+    pub gps_noise_vel_mps: f64,
+    /// Satellites the receiver reports.
+    pub gps_satellites: u8,
+}
+
+impl Default for SensorConfig {
+    /// PX4 SIH-like levels (see the module docs); the same as the parameter defaults.
+    fn default() -> Self {
+        SensorConfig {
+            seed: 1,
+            gravity_mps2: 9.81,
+            accel_noise_mps2: 0.1,
+            accel_bias_frd_mps2: Vector3::zeros(),
+            gyro_noise_radps: 0.01,
+            gyro_bias_frd_radps: Vector3::zeros(),
+            mag_noise_gauss: 0.02,
+            mag_offset_frd_gauss: Vector3::zeros(),
+            mag_rate_hz: 50.0,
+            baro_noise_pa: 1.0,
+            baro_offset_pa: 0.0,
+            baro_temp_offset_degc: 0.0,
+            baro_rate_hz: 20.0,
+            gps_rate_hz: 8.0,
+            gps_delay_us: 0,
+            gps_noise_h_m: 0.5,
+            gps_noise_v_m: 0.8,
+            gps_noise_vel_mps: 0.05,
+            gps_satellites: 10,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// The same configuration with every noise, bias and offset zero: the samples are the truth.
+    pub fn noiseless(self) -> Self {
+        SensorConfig {
+            accel_noise_mps2: 0.0,
+            accel_bias_frd_mps2: Vector3::zeros(),
+            gyro_noise_radps: 0.0,
+            gyro_bias_frd_radps: Vector3::zeros(),
+            mag_noise_gauss: 0.0,
+            mag_offset_frd_gauss: Vector3::zeros(),
+            baro_noise_pa: 0.0,
+            baro_offset_pa: 0.0,
+            baro_temp_offset_degc: 0.0,
+            gps_noise_h_m: 0.0,
+            gps_noise_v_m: 0.0,
+            gps_noise_vel_mps: 0.0,
+            ..self
+        }
+    }
+}
+
+/// Sample period (µs) of a rate; a non-positive or non-finite rate samples every tick.
+fn period_us(rate_hz: f64) -> u64 {
+    if rate_hz.is_finite() && rate_hz > 0.0 {
+        (1e6 / rate_hz).round().max(1.0) as u64
+    } else {
+        1
+    }
+}
+
+/// Accelerometer and gyroscope sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImuSample {
+    /// Sample time (µs).
+    pub time_us: u64,
+    /// Specific force (m/s^2, FRD): about (0, 0, -g) at rest.
+    pub accel_frd_mps2: Vector3<f64>,
+    /// Angular rate (rad/s, FRD).
+    pub gyro_frd_radps: Vector3<f64>,
+    /// Sensor temperature (degC): the ISA air temperature at the vehicle's altitude.
+    pub temperature_degc: f64,
+}
+
+/// Magnetometer sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MagSample {
+    /// Sample time (µs).
+    pub time_us: u64,
+    /// Magnetic field (gauss, FRD).
+    pub field_frd_gauss: Vector3<f64>,
+}
+
+/// Barometer sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BaroSample {
+    /// Sample time (µs).
+    pub time_us: u64,
+    /// Static pressure (Pa).
+    pub pressure_pa: f64,
+    /// Temperature (degC).
+    pub temperature_degc: f64,
+    /// Pressure altitude of the measured pressure (m, standard atmosphere, 1013.25 hPa).
+    pub pressure_alt_m: f64,
+}
+
+/// GPS fix type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GpsFix {
+    /// Fewer than [`MIN_SATELLITES_FOR_FIX`] satellites (PX4's simulator reports fix type 0).
+    #[default]
+    NoFix,
+    /// 3D fix.
+    Fix3d,
+}
+
+/// GPS receiver sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GpsSample {
+    /// Time the sample came out of the receiver (µs).
+    pub time_us: u64,
+    /// Time of the state it reports (µs): `time_us` minus the delay.
+    pub measured_at_us: u64,
+    /// Latitude (deg).
+    pub lat_deg: f64,
+    /// Longitude (deg).
+    pub lon_deg: f64,
+    /// Altitude above mean sea level (m; also given as the ellipsoid altitude).
+    pub alt_amsl_m: f64,
+    /// Velocity (m/s, NED).
+    pub vel_ned_mps: Vector3<f64>,
+    /// Fix type.
+    pub fix: GpsFix,
+    /// Satellites used.
+    pub satellites: u8,
+    /// Horizontal position accuracy (m).
+    pub eph_m: f64,
+    /// Vertical position accuracy (m).
+    pub epv_m: f64,
+    /// Horizontal dilution of precision.
+    pub hdop: f64,
+    /// Vertical dilution of precision.
+    pub vdop: f64,
+    /// Speed accuracy (m/s).
+    pub speed_accuracy_mps: f64,
+}
+
+/// Every sensor's latest sample, and the true acceleration they were made from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorOutputs {
+    /// Accelerometer and gyroscope.
+    pub imu: ImuSample,
+    /// Magnetometer.
+    pub mag: MagSample,
+    /// Barometer.
+    pub baro: BaroSample,
+    /// GPS.
+    pub gps: GpsSample,
+    /// True kinematic acceleration over the last tick (m/s^2, NED; ground truth).
+    pub accel_ned_mps2: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Past {
+    time_us: u64,
+    pos_ned_m: Vector3<f64>,
+    vel_ned_mps: Vector3<f64>,
+}
+
+/// One random stream per sensor.
+#[derive(Debug)]
+struct Streams {
+    imu: StdRng,
+    mag: StdRng,
+    baro: StdRng,
+    gps: StdRng,
+}
+
+impl Streams {
+    fn new(seed: u64) -> Self {
+        let stream =
+            |i: u64| StdRng::seed_from_u64(seed ^ 0xA076_1D64_78BD_642Fu64.wrapping_mul(i + 1));
+        Streams {
+            imu: stream(0),
+            mag: stream(1),
+            baro: stream(2),
+            gps: stream(3),
+        }
+    }
+}
+
+/// White noise: `sigma` times a standard normal per component.
+fn noise3(rng: &mut StdRng, sigma: f64) -> Vector3<f64> {
+    let mut n = || -> f64 { StandardNormal.sample(rng) };
+    Vector3::new(n(), n(), n()) * sigma
+}
+
+fn noise1(rng: &mut StdRng, sigma: f64) -> f64 {
+    let n: f64 = StandardNormal.sample(rng);
+    n * sigma
+}
+
+/// The next due time after a sample at `now_us` that was due at `due_us`: keeps the average rate
+/// exact, and skips ahead instead of bursting after a gap.
+fn next_due(due_us: u64, period_us: u64, now_us: u64) -> u64 {
+    let next = due_us + period_us;
+    if next <= now_us {
+        now_us + period_us
+    } else {
+        next
+    }
+}
+
+/// The sensor model. See the module docs.
+#[derive(Debug)]
+pub struct Sensors {
+    config: SensorConfig,
+    rng: Streams,
+    out: SensorOutputs,
+    /// The last state fed (none before the first feed).
+    last: Option<(u64, Vector3<f64>)>,
+    next_mag_us: u64,
+    next_baro_us: u64,
+    next_gps_us: u64,
+    /// The field at home (gauss, NED) and the home it was computed for.
+    field_home: Option<(Geodetic, Vector3<f64>)>,
+    history: Box<[Past]>,
+    /// Index of the newest entry of `history`, and how many are filled.
+    history_head: usize,
+    history_len: usize,
+}
+
+impl Sensors {
+    /// A model with `config`; every sensor samples on the first feed.
+    pub fn new(config: SensorConfig) -> Self {
+        Sensors {
+            config,
+            rng: Streams::new(config.seed),
+            out: SensorOutputs::default(),
+            last: None,
+            next_mag_us: 0,
+            next_baro_us: 0,
+            next_gps_us: 0,
+            field_home: None,
+            history: vec![Past::default(); GPS_HISTORY_LEN].into_boxed_slice(),
+            history_head: 0,
+            history_len: 0,
+        }
+    }
+
+    /// The configuration in force.
+    pub fn config(&self) -> &SensorConfig {
+        &self.config
+    }
+
+    /// Change the configuration from the next feed on. A new seed restarts every random stream;
+    /// a new rate takes effect from each sensor's last sample.
+    pub fn configure(&mut self, config: SensorConfig) {
+        if config.seed != self.config.seed {
+            self.rng = Streams::new(config.seed);
+        }
+        let rescheduled = |next: u64, last_sample: u64, old: f64, new: f64| {
+            if period_us(old) == period_us(new) || next == 0 {
+                next
+            } else {
+                last_sample + period_us(new)
+            }
+        };
+        self.next_mag_us = rescheduled(
+            self.next_mag_us,
+            self.out.mag.time_us,
+            self.config.mag_rate_hz,
+            config.mag_rate_hz,
+        );
+        self.next_baro_us = rescheduled(
+            self.next_baro_us,
+            self.out.baro.time_us,
+            self.config.baro_rate_hz,
+            config.baro_rate_hz,
+        );
+        self.next_gps_us = rescheduled(
+            self.next_gps_us,
+            self.out.gps.time_us,
+            self.config.gps_rate_hz,
+            config.gps_rate_hz,
+        );
+        self.config = config;
+    }
+
+    /// The latest samples.
+    pub fn outputs(&self) -> &SensorOutputs {
+        &self.out
+    }
+
+    /// Sample the sensors that are due at `truth.time_us`. A feed at a time not after the last
+    /// one changes nothing (the vehicle refreshes its status between ticks too).
+    pub fn feed(&mut self, truth: &Truth) {
+        let t = truth.time_us;
+        let accel_ned = match self.last {
+            Some((t0, _)) if t <= t0 => return,
+            Some((t0, v0)) => (truth.vel_ned_mps - v0) / ((t - t0) as f64 * 1e-6),
+            None => Vector3::zeros(),
+        };
+        self.last = Some((t, truth.vel_ned_mps));
+        self.remember(truth);
+        let cfg = self.config;
+        let to_ned = frames::rotation_frd_to_ned(truth.euler_ned_rad);
+        let alt_amsl_m = truth.home.alt_amsl_m - truth.pos_ned_m.z;
+        let air_temp_degc = atmosphere::temperature_k(alt_amsl_m) - atmosphere::ZERO_CELSIUS_K;
+
+        // Accelerometer: specific force = acceleration minus gravity (NED down is +z), in body.
+        let specific_force_ned = accel_ned - Vector3::new(0.0, 0.0, cfg.gravity_mps2);
+        let specific_force_frd = to_ned.inverse() * specific_force_ned;
+        self.out.accel_ned_mps2 = accel_ned;
+        self.out.imu = ImuSample {
+            time_us: t,
+            accel_frd_mps2: specific_force_frd
+                + cfg.accel_bias_frd_mps2
+                + noise3(&mut self.rng.imu, cfg.accel_noise_mps2),
+            gyro_frd_radps: truth.rates_frd_radps
+                + cfg.gyro_bias_frd_radps
+                + noise3(&mut self.rng.imu, cfg.gyro_noise_radps),
+            temperature_degc: air_temp_degc,
+        };
+
+        if t >= self.next_mag_us {
+            let field_ned = self.field_at(&truth.home);
+            self.out.mag = MagSample {
+                time_us: t,
+                field_frd_gauss: to_ned.inverse() * field_ned
+                    + cfg.mag_offset_frd_gauss
+                    + noise3(&mut self.rng.mag, cfg.mag_noise_gauss),
+            };
+            self.next_mag_us = next_due(self.next_mag_us, period_us(cfg.mag_rate_hz), t);
+        }
+
+        if t >= self.next_baro_us {
+            let pressure_pa = atmosphere::pressure_pa(alt_amsl_m)
+                + cfg.baro_offset_pa
+                + noise1(&mut self.rng.baro, cfg.baro_noise_pa);
+            self.out.baro = BaroSample {
+                time_us: t,
+                pressure_pa,
+                temperature_degc: air_temp_degc + cfg.baro_temp_offset_degc,
+                pressure_alt_m: atmosphere::pressure_altitude_m(pressure_pa),
+            };
+            self.next_baro_us = next_due(self.next_baro_us, period_us(cfg.baro_rate_hz), t);
+        }
+
+        if t >= self.next_gps_us {
+            self.out.gps = self.gps_sample(t, &truth.home);
+            self.next_gps_us = next_due(self.next_gps_us, period_us(cfg.gps_rate_hz), t);
+        }
+    }
+
+    fn field_at(&mut self, home: &Geodetic) -> Vector3<f64> {
+        match self.field_home {
+            Some((h, f)) if h == *home => f,
+            _ => {
+                let f = geomag::field_ned_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m);
+                self.field_home = Some((*home, f));
+                f
+            }
+        }
+    }
+
+    fn remember(&mut self, truth: &Truth) {
+        self.history_head = (self.history_head + 1) % GPS_HISTORY_LEN;
+        self.history[self.history_head] = Past {
+            time_us: truth.time_us,
+            pos_ned_m: truth.pos_ned_m,
+            vel_ned_mps: truth.vel_ned_mps,
+        };
+        self.history_len = (self.history_len + 1).min(GPS_HISTORY_LEN);
+    }
+
+    /// The newest remembered state at or before `time_us` (the oldest if all are later).
+    fn state_at(&self, time_us: u64) -> Past {
+        let mut found = self.history[self.history_head];
+        for k in 0..self.history_len {
+            let p = self.history[(self.history_head + GPS_HISTORY_LEN - k) % GPS_HISTORY_LEN];
+            found = p;
+            if p.time_us <= time_us {
+                break;
+            }
+        }
+        found
+    }
+
+    fn gps_sample(&mut self, now_us: u64, home: &Geodetic) -> GpsSample {
+        let cfg = self.config;
+        let past = self.state_at(now_us.saturating_sub(cfg.gps_delay_us));
+        let rng = &mut self.rng.gps;
+        let pos_noise = Vector3::new(
+            noise1(rng, cfg.gps_noise_h_m),
+            noise1(rng, cfg.gps_noise_h_m),
+            noise1(rng, cfg.gps_noise_v_m),
+        );
+        let vel_noise = noise3(rng, cfg.gps_noise_vel_mps);
+        let g = frames::ned_to_geodetic(home, past.pos_ned_m + pos_noise);
+        let fix = cfg.gps_satellites >= MIN_SATELLITES_FOR_FIX;
+        let (eph, epv, hdop, vdop, speed_acc) = if fix {
+            (
+                std::f64::consts::SQRT_2 * cfg.gps_noise_h_m,
+                cfg.gps_noise_v_m,
+                HDOP_FIX,
+                VDOP_FIX,
+                cfg.gps_noise_vel_mps,
+            )
+        } else {
+            (
+                NO_FIX_ACCURACY,
+                NO_FIX_ACCURACY,
+                NO_FIX_ACCURACY,
+                NO_FIX_ACCURACY,
+                NO_FIX_ACCURACY,
+            )
+        };
+        GpsSample {
+            time_us: now_us,
+            measured_at_us: past.time_us,
+            lat_deg: g.lat_deg,
+            lon_deg: g.lon_deg,
+            alt_amsl_m: g.alt_amsl_m,
+            vel_ned_mps: past.vel_ned_mps + vel_noise,
+            fix: if fix { GpsFix::Fix3d } else { GpsFix::NoFix },
+            satellites: cfg.gps_satellites,
+            eph_m: eph,
+            epv_m: epv,
+            hdop,
+            vdop,
+            speed_accuracy_mps: speed_acc,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

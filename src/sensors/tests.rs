@@ -1,0 +1,288 @@
+use std::f64::consts::FRAC_PI_2;
+
+use super::*;
+
+const DT_US: u64 = 1000;
+
+fn at_rest(time_us: u64) -> Truth {
+    Truth {
+        time_us,
+        pos_ned_m: Vector3::zeros(),
+        vel_ned_mps: Vector3::zeros(),
+        euler_ned_rad: Vector3::zeros(),
+        rates_frd_radps: Vector3::zeros(),
+        home: Geodetic::default(),
+    }
+}
+
+/// Feed `n` ticks of `truth(k)`, calling `each` after every feed.
+fn run(s: &mut Sensors, n: u64, truth: impl Fn(u64) -> Truth, mut each: impl FnMut(&Sensors)) {
+    for k in 0..n {
+        s.feed(&truth(k));
+        each(s);
+    }
+}
+
+fn mean_std(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().sum::<f64>() / n;
+    let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, var.sqrt())
+}
+
+#[test]
+fn without_noise_every_sensor_reads_the_truth_at_rest() {
+    let mut s = Sensors::new(SensorConfig::default().noiseless());
+    run(&mut s, 100, |k| at_rest(k * DT_US), |_| {});
+    let o = s.outputs();
+    assert_eq!(o.imu.accel_frd_mps2, Vector3::new(0.0, 0.0, -9.81));
+    assert_eq!(o.imu.gyro_frd_radps, Vector3::zeros());
+    let home = Geodetic::default();
+    let field = geomag::field_ned_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m);
+    assert!(
+        (o.mag.field_frd_gauss - field).norm() < 1e-12,
+        "level, north: FRD = NED"
+    );
+    assert_eq!(o.baro.pressure_pa, atmosphere::pressure_pa(488.0));
+    assert!((o.baro.pressure_alt_m - 488.0).abs() < 1e-6);
+    assert!((o.baro.temperature_degc - (288.15 - 0.0065 * 488.0 - 273.15)).abs() < 1e-9);
+    assert_eq!(
+        (o.gps.lat_deg, o.gps.lon_deg, o.gps.alt_amsl_m),
+        (home.lat_deg, home.lon_deg, home.alt_amsl_m)
+    );
+    assert_eq!(o.gps.vel_ned_mps, Vector3::zeros());
+    assert_eq!((o.gps.fix, o.gps.satellites), (GpsFix::Fix3d, 10));
+    assert_eq!(o.gps.eph_m, 0.0, "no noise: exact");
+}
+
+#[test]
+fn without_noise_the_body_sees_gravity_and_the_field_rotated_and_feels_acceleration() {
+    let mut s = Sensors::new(SensorConfig::default().noiseless());
+    // Yawed 90 deg (nose east), rolled 30 deg right, rotating, accelerating (1, 2, -3) m/s^2.
+    let euler = Vector3::new(30f64.to_radians(), 0.0, FRAC_PI_2);
+    let rates = Vector3::new(0.1, -0.2, 0.3);
+    let acc = Vector3::new(1.0, 2.0, -3.0);
+    let truth = |k: u64| Truth {
+        time_us: k * DT_US,
+        vel_ned_mps: acc * (k as f64 * 1e-3),
+        euler_ned_rad: euler,
+        rates_frd_radps: rates,
+        ..at_rest(k * DT_US)
+    };
+    run(&mut s, 10, truth, |_| {});
+    let o = s.outputs();
+    let to_body = frames::rotation_frd_to_ned(euler).inverse();
+    let expect = to_body * (acc - Vector3::new(0.0, 0.0, 9.81));
+    assert!((o.imu.accel_frd_mps2 - expect).norm() < 1e-9, "{:?}", o.imu);
+    assert!((o.accel_ned_mps2 - acc).norm() < 1e-9);
+    assert_eq!(o.imu.gyro_frd_radps, rates);
+    let home = Geodetic::default();
+    let field = geomag::field_ned_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m);
+    assert!((o.mag.field_frd_gauss - to_body * field).norm() < 1e-12);
+    // Nose east: the field's east component is along body x.
+    let level_east = frames::rotation_frd_to_ned(Vector3::new(0.0, 0.0, FRAC_PI_2)).inverse();
+    assert!(((level_east * field).x - field.y).abs() < 1e-12);
+}
+
+#[test]
+fn noise_and_bias_have_the_configured_statistics() {
+    let cfg = SensorConfig {
+        accel_bias_frd_mps2: Vector3::new(0.2, -0.1, 0.05),
+        gyro_bias_frd_radps: Vector3::new(0.01, 0.0, -0.02),
+        mag_offset_frd_gauss: Vector3::new(0.0, 0.05, 0.0),
+        baro_offset_pa: 50.0,
+        ..SensorConfig::default()
+    };
+    let mut s = Sensors::new(cfg);
+    let (mut ax, mut gz, mut my, mut baro, mut north, mut down, mut ve) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let home = Geodetic::default();
+    let (mut last_baro, mut last_mag, mut last_gps) = (u64::MAX, u64::MAX, u64::MAX);
+    run(
+        &mut s,
+        200_000,
+        |k| at_rest(k * DT_US),
+        |s| {
+            let o = s.outputs();
+            ax.push(o.imu.accel_frd_mps2.x);
+            gz.push(o.imu.gyro_frd_radps.z);
+            if o.mag.time_us != last_mag {
+                last_mag = o.mag.time_us;
+                my.push(o.mag.field_frd_gauss.y);
+            }
+            if o.baro.time_us != last_baro {
+                last_baro = o.baro.time_us;
+                baro.push(o.baro.pressure_pa);
+            }
+            if o.gps.time_us != last_gps {
+                last_gps = o.gps.time_us;
+                let p = frames::geodetic_to_ned(
+                    &home,
+                    &Geodetic {
+                        lat_deg: o.gps.lat_deg,
+                        lon_deg: o.gps.lon_deg,
+                        alt_amsl_m: o.gps.alt_amsl_m,
+                    },
+                );
+                north.push(p.x);
+                down.push(p.z);
+                ve.push(o.gps.vel_ned_mps.y);
+            }
+        },
+    );
+    let field = geomag::field_ned_gauss(home.lat_deg, home.lon_deg, home.alt_amsl_m);
+    // (samples, truth + bias, sigma): the mean is within 4 standard errors, the standard
+    // deviation within 4 of its own standard errors (sigma / sqrt(2 N)).
+    let cases: [(&str, &[f64], f64, f64); 7] = [
+        ("accel x", &ax, 0.2, 0.1),
+        ("gyro z", &gz, -0.02, 0.01),
+        ("mag y", &my, field.y + 0.05, 0.02),
+        ("baro", &baro, atmosphere::pressure_pa(488.0) + 50.0, 1.0),
+        ("gps north", &north, 0.0, 0.5),
+        ("gps down", &down, 0.0, 0.8),
+        ("gps vel east", &ve, 0.0, 0.05),
+    ];
+    for (name, xs, want_mean, sigma) in cases {
+        let n = xs.len() as f64;
+        let (m, sd) = mean_std(xs);
+        assert!(
+            (m - want_mean).abs() < 4.0 * sigma / n.sqrt(),
+            "{name}: mean {m} vs {want_mean} over {n}"
+        );
+        assert!(
+            (sd - sigma).abs() < 4.0 * sigma / (2.0 * n).sqrt(),
+            "{name}: std {sd} vs {sigma} over {n}"
+        );
+    }
+    // The sample counts are the rates: 200 s at 50, 20 and 8 Hz.
+    assert_eq!((my.len(), baro.len(), north.len()), (10_000, 4_000, 1_600));
+}
+
+#[test]
+fn gps_samples_at_its_rate_and_reports_the_state_of_delay_ago() {
+    let cfg = SensorConfig {
+        gps_delay_us: 110_000,
+        ..SensorConfig::default().noiseless()
+    };
+    let mut s = Sensors::new(cfg);
+    // Flying north at 2 m/s: the position is 2 t.
+    let truth = |k: u64| Truth {
+        pos_ned_m: Vector3::new(2.0 * k as f64 * 1e-3, 0.0, -10.0),
+        vel_ned_mps: Vector3::new(2.0, 0.0, 0.0),
+        ..at_rest(k * DT_US)
+    };
+    let home = Geodetic::default();
+    let mut times = vec![];
+    run(&mut s, 10_000, truth, |s| {
+        let g = s.outputs().gps;
+        if times.last() != Some(&g.time_us) {
+            times.push(g.time_us);
+            let north = frames::geodetic_to_ned(
+                &home,
+                &Geodetic {
+                    lat_deg: g.lat_deg,
+                    lon_deg: g.lon_deg,
+                    alt_amsl_m: g.alt_amsl_m,
+                },
+            )
+            .x;
+            let age_us = g.time_us.min(110_000);
+            assert_eq!(g.measured_at_us, g.time_us - age_us);
+            let want = 2.0 * (g.time_us - age_us) as f64 * 1e-6;
+            assert!(
+                (north - want).abs() < 1e-6,
+                "at {} us: {north} vs {want}",
+                g.time_us
+            );
+            assert!((g.alt_amsl_m - 498.0).abs() < 1e-9);
+        }
+    });
+    // 8 Hz: every 125 ms from t = 0, 80 samples in 10 s.
+    assert_eq!(times.len(), 80);
+    assert!(times.windows(2).all(|w| w[1] - w[0] == 125_000));
+    // A new rate takes effect from the last sample.
+    s.configure(SensorConfig {
+        gps_rate_hz: 5.0,
+        ..*s.config()
+    });
+    let last = *times.last().unwrap_or(&0);
+    run(
+        &mut s,
+        1_000,
+        |k| truth(10_000 + k),
+        |s| {
+            let g = s.outputs().gps;
+            if times.last() != Some(&g.time_us) {
+                times.push(g.time_us);
+            }
+        },
+    );
+    let want: Vec<u64> = (1..=5).map(|i| last + i * 200_000).collect();
+    assert_eq!(&times[80..], &want[..]);
+}
+
+#[test]
+fn fewer_than_four_satellites_is_no_fix() {
+    let mut s = Sensors::new(SensorConfig {
+        gps_satellites: 3,
+        ..SensorConfig::default()
+    });
+    s.feed(&at_rest(0));
+    let g = s.outputs().gps;
+    assert_eq!((g.fix, g.satellites), (GpsFix::NoFix, 3));
+    assert_eq!((g.eph_m, g.hdop), (NO_FIX_ACCURACY, NO_FIX_ACCURACY));
+}
+
+#[test]
+fn the_same_seed_gives_the_same_samples_and_another_seed_others() {
+    let moving = |k: u64| Truth {
+        pos_ned_m: Vector3::new((k as f64 * 1e-3).sin(), 0.5, -3.0),
+        vel_ned_mps: Vector3::new((k as f64 * 1e-3).cos(), 0.0, 0.0),
+        euler_ned_rad: Vector3::new(0.1, -0.05, k as f64 * 1e-4),
+        ..at_rest(k * DT_US)
+    };
+    let record = |cfg: SensorConfig| {
+        let mut s = Sensors::new(cfg);
+        let mut out = Vec::with_capacity(3000);
+        run(&mut s, 3000, moving, |s| out.push(*s.outputs()));
+        out
+    };
+    let a = record(SensorConfig::default());
+    assert_eq!(a, record(SensorConfig::default()), "bit for bit");
+    let other = record(SensorConfig {
+        seed: 2,
+        ..SensorConfig::default()
+    });
+    assert!(a.iter().zip(&other).all(|(x, y)| x.imu != y.imu));
+    // One sensor's rate does not disturb another's noise stream.
+    let faster_gps = record(SensorConfig {
+        gps_rate_hz: 10.0,
+        ..SensorConfig::default()
+    });
+    assert!(
+        a.iter()
+            .zip(&faster_gps)
+            .all(|(x, y)| x.imu == y.imu && x.baro == y.baro)
+    );
+    assert!(a.iter().zip(&faster_gps).any(|(x, y)| x.gps != y.gps));
+    // A new seed restarts the streams: the same as a model started with it.
+    let mut s = Sensors::new(SensorConfig::default());
+    s.configure(SensorConfig {
+        seed: 2,
+        ..SensorConfig::default()
+    });
+    let mut reseeded = Vec::new();
+    run(&mut s, 3000, moving, |s| reseeded.push(*s.outputs()));
+    assert_eq!(reseeded, other);
+}
+
+#[test]
+fn a_feed_at_the_same_time_changes_nothing() {
+    let mut s = Sensors::new(SensorConfig::default());
+    s.feed(&at_rest(0));
+    s.feed(&at_rest(1000));
+    let before = *s.outputs();
+    s.feed(&at_rest(1000));
+    s.feed(&at_rest(500));
+    assert_eq!(*s.outputs(), before);
+}
