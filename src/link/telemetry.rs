@@ -18,6 +18,7 @@ use nalgebra::Vector3;
 
 use crate::autopilot::LandedState;
 use crate::frames::{self, Geodetic};
+use crate::sensors::{GpsFix, SensorOutputs};
 
 /// MAVLink ids of the streams.
 pub mod id {
@@ -38,6 +39,16 @@ pub mod id {
     pub const EXTENDED_SYS_STATE: u32 = 245;
     pub const DEBUG_VECT: u32 = 250;
     pub const NAMED_VALUE_FLOAT: u32 = 251;
+    pub const SCALED_IMU: u32 = 26;
+    pub const SCALED_PRESSURE: u32 = 29;
+    pub const SERVO_OUTPUT_RAW: u32 = 36;
+    pub const ATTITUDE_TARGET: u32 = 83;
+    pub const POSITION_TARGET_LOCAL_NED: u32 = 85;
+    pub const HIGHRES_IMU: u32 = 105;
+    pub const HIL_STATE_QUATERNION: u32 = 115;
+    pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const ODOMETRY: u32 = 331;
+    pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
 }
 
 /// Capabilities advertised in AUTOPILOT_VERSION (MAVLINK-NOTES.md 1): MISSION_INT, COMMAND_INT,
@@ -112,6 +123,35 @@ pub struct VehicleStatus {
     pub rotor_effectiveness: [f64; 4],
     /// CTL_TYPE in force.
     pub ctl_type: i32,
+    /// The sensor model's latest samples (HIGHRES_IMU, SCALED_IMU, SCALED_PRESSURE, GPS_RAW_INT).
+    pub sensors: SensorOutputs,
+    /// Actual rotor speeds (rad/s), rotors 1..4.
+    pub rotor_speeds_radps: [f64; 4],
+    /// Rotor speed at full output (rad/s): the speed limit, or sqrt(2) times the hover speed when
+    /// the rotors are unlimited.
+    pub rotor_max_radps: f64,
+    /// The setpoint the controller follows (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED).
+    pub target: TargetStatus,
+}
+
+/// The controller's setpoint, in MAVLink frames: the reference it tracks (position, velocity,
+/// acceleration, heading) and the thrust it commands.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TargetStatus {
+    /// Reference position (m, NED).
+    pub pos_ned_m: Vector3<f64>,
+    /// Reference velocity (m/s, NED).
+    pub vel_ned_mps: Vector3<f64>,
+    /// Reference acceleration (m/s^2, NED).
+    pub acc_ned_mps2: Vector3<f64>,
+    /// Reference yaw (rad, NED).
+    pub yaw_ned_rad: f64,
+    /// Reference yaw rate (rad/s, NED).
+    pub yaw_rate_ned_radps: f64,
+    /// Commanded thrust U1 as a fraction of the maximum (0..1).
+    pub thrust: f64,
+    /// Gravity of the plant (m/s^2), for the attitude the reference acceleration implies.
+    pub gravity_mps2: f64,
 }
 
 impl Default for VehicleStatus {
@@ -140,6 +180,10 @@ impl Default for VehicleStatus {
             s_h: 0.0,
             rotor_effectiveness: [1.0; 4],
             ctl_type: 0,
+            sensors: SensorOutputs::default(),
+            rotor_speeds_radps: [0.0; 4],
+            rotor_max_radps: 1.0,
+            target: TargetStatus::default(),
         }
     }
 }
@@ -195,8 +239,9 @@ pub struct Scheduler {
     streams: Vec<Stream>,
 }
 
+/// The interval of a rate; 0 Hz is off (PX4 does not stream it by default).
 fn hz(rate: f64) -> Option<u64> {
-    Some((1e6 / rate).round() as u64)
+    (rate > 0.0).then(|| (1e6 / rate).round() as u64)
 }
 
 impl Scheduler {
@@ -220,6 +265,19 @@ impl Scheduler {
             (id::DEBUG_VECT, 10.0, 10.0),
             (id::NAMED_VALUE_FLOAT, 10.0, 10.0),
             (id::MISSION_CURRENT, 1.0, 1.0),
+            // Sensors, ground truth, setpoints and outputs (PX4 mavlink_main.cpp's Normal and
+            // Onboard tables; SITL's px4-rc.mavlink raises the GCS link's ATTITUDE_TARGET,
+            // POSITION_TARGET_LOCAL_NED and SERVO_OUTPUT_RAW to 50 Hz). 0 = off until requested.
+            (id::HIGHRES_IMU, 0.0, 50.0),
+            (id::SCALED_IMU, 0.0, 0.0),
+            (id::SCALED_PRESSURE, 1.0, 1.0),
+            (id::HIL_STATE_QUATERNION, 0.0, 0.0),
+            (id::ODOMETRY, 0.0, 30.0),
+            (id::ATTITUDE_TARGET, 50.0, 10.0),
+            (id::POSITION_TARGET_LOCAL_NED, 50.0, 10.0),
+            (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
+            (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
+            (id::ESTIMATOR_STATUS, 0.5, 1.0),
         ];
         let streams = table
             .iter()
@@ -312,6 +370,16 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::BATTERY_STATUS => each(&battery_status(st)),
         id::WIND_COV => each(&wind_cov(st)),
         id::AUTOPILOT_VERSION => each(&autopilot_version(st)),
+        id::HIGHRES_IMU => each(&highres_imu(st)),
+        id::SCALED_IMU => each(&scaled_imu(st)),
+        id::SCALED_PRESSURE => each(&scaled_pressure(st)),
+        id::HIL_STATE_QUATERNION => each(&hil_state_quaternion(st)),
+        id::ODOMETRY => each(&odometry(st)),
+        id::ATTITUDE_TARGET => each(&attitude_target(st)),
+        id::POSITION_TARGET_LOCAL_NED => each(&position_target_local_ned(st)),
+        id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
+        id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
+        id::ESTIMATOR_STATUS => each(&estimator_status(st)),
         id::DEBUG_VECT => {
             let d = &st.d_true;
             let h = &st.d_hat;
@@ -455,30 +523,38 @@ fn heading_cdeg(yaw_ned_rad: f64) -> u16 {
     ((deg * 100.0).round() as u32 % 36000) as u16
 }
 
+/// GPS_RAW_INT from the sensor model's GPS (PX4's GPS_RAW_INT stream: `eph`/`epv` carry
+/// HDOP/VDOP x 100, `h_acc`/`v_acc`/`vel_acc` the accuracies in mm and mm/s).
 fn gps_raw_int(st: &VehicleStatus) -> MavMessage {
-    let g = st.global();
-    let v = st.vel_ned_mps;
+    let g = &st.sensors.gps;
+    let v = g.vel_ned_mps;
     let ground = v.xy().norm();
     let cog = if ground > 0.2 {
         heading_cdeg(v.y.atan2(v.x))
     } else {
         u16::MAX
     };
+    let fix_type = match g.fix {
+        GpsFix::Fix3d => GpsFixType::GPS_FIX_TYPE_3D_FIX,
+        GpsFix::NoFix => GpsFixType::GPS_FIX_TYPE_NO_GPS,
+    };
+    let u16_of = |x: f64| x.round().clamp(0.0, 65534.0) as u16;
+    let u32_of = |x: f64| x.round().clamp(0.0, f64::from(u32::MAX)) as u32;
     MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-        time_usec: st.time_us,
+        time_usec: g.time_us,
         lat: lat_lon_e7(g.lat_deg),
         lon: lat_lon_e7(g.lon_deg),
         alt: mm(g.alt_amsl_m),
-        eph: 70,
-        epv: 100,
-        vel: (ground * 100.0).round().clamp(0.0, 65534.0) as u16,
+        eph: u16_of(g.hdop * 100.0),
+        epv: u16_of(g.vdop * 100.0),
+        vel: u16_of(ground * 100.0),
         cog,
-        fix_type: GpsFixType::GPS_FIX_TYPE_3D_FIX,
-        satellites_visible: 12,
+        fix_type,
+        satellites_visible: g.satellites,
         alt_ellipsoid: mm(g.alt_amsl_m),
-        h_acc: 500,
-        v_acc: 800,
-        vel_acc: 200,
+        h_acc: u32_of(g.eph_m * 1000.0),
+        v_acc: u32_of(g.epv_m * 1000.0),
+        vel_acc: u32_of(g.speed_accuracy_mps * 1000.0),
         hdg_acc: 0,
         yaw: 0,
     })
@@ -571,6 +647,281 @@ fn altitude(st: &VehicleStatus) -> MavMessage {
         altitude_relative: rel as f32,
         altitude_terrain: rel as f32,
         bottom_clearance: rel as f32,
+    })
+}
+
+/// One standard gravity (m/s^2): the mG of SCALED_IMU and HIL_STATE_QUATERNION.
+const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
+/// SCALED_IMU carries milli-units: mG, mrad/s, mgauss.
+const MILLI: f64 = 1000.0;
+/// SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS PWM: disarmed, zero thrust, full thrust (us).
+const PWM_DISARMED_US: f64 = 900.0;
+const PWM_MIN_US: f64 = 1000.0;
+const PWM_MAX_US: f64 = 2000.0;
+/// HIGHRES_IMU fields this vehicle fills: accel, gyro, mag (bits 0-8), absolute pressure (9),
+/// pressure altitude (11), temperature (12); not the differential pressure (10).
+const HIGHRES_IMU_FIELDS: u16 = 0x1BFF;
+/// ESTIMATOR_STATUS flags: attitude, horizontal and vertical velocity, relative and absolute
+/// horizontal position, absolute and above-ground vertical position, and both predicted
+/// horizontal positions: the vehicle flies on its true state, so all are good all the time.
+const ESTIMATOR_FLAGS: u16 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 256 | 512;
+
+fn i16_of(x: f64) -> i16 {
+    x.round().clamp(-32767.0, 32767.0) as i16
+}
+
+fn quaternion_f32(euler_ned_rad: Vector3<f64>) -> [f32; 4] {
+    frames::quaternion_from_euler_ned(euler_ned_rad.x, euler_ned_rad.y, euler_ned_rad.z)
+        .map(|c| c as f32)
+}
+
+/// HIGHRES_IMU (105) from the sensor model: SI units, the IMU's time.
+fn highres_imu(st: &VehicleStatus) -> MavMessage {
+    let s = &st.sensors;
+    let (a, g, m) = (
+        s.imu.accel_frd_mps2,
+        s.imu.gyro_frd_radps,
+        s.mag.field_frd_gauss,
+    );
+    MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
+        time_usec: s.imu.time_us,
+        xacc: a.x as f32,
+        yacc: a.y as f32,
+        zacc: a.z as f32,
+        xgyro: g.x as f32,
+        ygyro: g.y as f32,
+        zgyro: g.z as f32,
+        xmag: m.x as f32,
+        ymag: m.y as f32,
+        zmag: m.z as f32,
+        abs_pressure: (s.baro.pressure_pa / 100.0) as f32,
+        diff_pressure: 0.0,
+        pressure_alt: s.baro.pressure_alt_m as f32,
+        temperature: s.baro.temperature_degc as f32,
+        fields_updated: HighresImuUpdatedFlags::from_bits_retain(HIGHRES_IMU_FIELDS),
+        id: 0,
+    })
+}
+
+/// SCALED_IMU (26): the same samples in mG, mrad/s, mgauss and cdegC.
+fn scaled_imu(st: &VehicleStatus) -> MavMessage {
+    let s = &st.sensors;
+    let a = s.imu.accel_frd_mps2 * (MILLI / STANDARD_GRAVITY_MPS2);
+    let g = s.imu.gyro_frd_radps * MILLI;
+    let m = s.mag.field_frd_gauss * MILLI;
+    MavMessage::SCALED_IMU(SCALED_IMU_DATA {
+        time_boot_ms: (s.imu.time_us / 1000) as u32,
+        xacc: i16_of(a.x),
+        yacc: i16_of(a.y),
+        zacc: i16_of(a.z),
+        xgyro: i16_of(g.x),
+        ygyro: i16_of(g.y),
+        zgyro: i16_of(g.z),
+        xmag: i16_of(m.x),
+        ymag: i16_of(m.y),
+        zmag: i16_of(m.z),
+        temperature: i16_of(s.imu.temperature_degc * 100.0),
+    })
+}
+
+/// SCALED_PRESSURE (29): the barometer (hPa, cdegC); no differential pressure sensor.
+fn scaled_pressure(st: &VehicleStatus) -> MavMessage {
+    let b = &st.sensors.baro;
+    MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA {
+        time_boot_ms: (b.time_us / 1000) as u32,
+        press_abs: (b.pressure_pa / 100.0) as f32,
+        press_diff: 0.0,
+        temperature: i16_of(b.temperature_degc * 100.0),
+        temperature_press_diff: 0,
+    })
+}
+
+/// HIL_STATE_QUATERNION (115), the ground truth as PX4 fills it (true attitude, body rates,
+/// position, NED velocity), with two differences: `xacc..zacc` carry the true NED acceleration
+/// in mG as the message defines it (PX4 writes m/s^2 truncated to an integer, which reads 0 in
+/// most flight), and the airspeeds carry the true airspeed against the simulated wind (PX4
+/// sends 0 for a multicopter).
+fn hil_state_quaternion(st: &VehicleStatus) -> MavMessage {
+    let g = st.global();
+    let (v, r) = (st.vel_ned_mps, st.rates_frd_radps);
+    let acc_mg = st.sensors.accel_ned_mps2 * (MILLI / STANDARD_GRAVITY_MPS2);
+    let airspeed_cms = ((v - st.wind_ned_mps).norm() * 100.0)
+        .round()
+        .clamp(0.0, 65534.0) as u16;
+    MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
+        time_usec: st.time_us,
+        attitude_quaternion: quaternion_f32(st.euler_ned_rad),
+        rollspeed: r.x as f32,
+        pitchspeed: r.y as f32,
+        yawspeed: r.z as f32,
+        lat: lat_lon_e7(g.lat_deg),
+        lon: lat_lon_e7(g.lon_deg),
+        alt: mm(g.alt_amsl_m),
+        vx: cm_s(v.x),
+        vy: cm_s(v.y),
+        vz: cm_s(v.z),
+        ind_airspeed: airspeed_cms,
+        true_airspeed: airspeed_cms,
+        xacc: i16_of(acc_mg.x),
+        yacc: i16_of(acc_mg.y),
+        zacc: i16_of(acc_mg.z),
+    })
+}
+
+/// ODOMETRY (331) as PX4 sends its estimate: pose in LOCAL_NED, velocity and rates in BODY_FRD.
+/// The state the vehicle flies on is exact, so the covariances are zero and the quality 100.
+fn odometry(st: &VehicleStatus) -> MavMessage {
+    let p = st.pos_ned_m;
+    let v_body = frames::rotation_frd_to_ned(st.euler_ned_rad).inverse() * st.vel_ned_mps;
+    let r = st.rates_frd_radps;
+    MavMessage::ODOMETRY(ODOMETRY_DATA {
+        time_usec: st.time_us,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        q: quaternion_f32(st.euler_ned_rad),
+        vx: v_body.x as f32,
+        vy: v_body.y as f32,
+        vz: v_body.z as f32,
+        rollspeed: r.x as f32,
+        pitchspeed: r.y as f32,
+        yawspeed: r.z as f32,
+        pose_covariance: [0.0; 21],
+        velocity_covariance: [0.0; 21],
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+        reset_counter: 0,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        quality: 100,
+    })
+}
+
+/// The attitude a multicopter needs to follow an acceleration `acc_ned` with heading `yaw`:
+/// body z (down) against the required specific force, body x towards the heading (the usual
+/// differential-flatness construction). Level at that heading when the force vanishes.
+fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -> [f64; 4] {
+    let force = acc_ned - Vector3::new(0.0, 0.0, g_mps2);
+    let level = frames::quaternion_from_euler_ned(0.0, 0.0, yaw_rad);
+    let Some(z_b) = (-force).try_normalize(1e-6) else {
+        return level;
+    };
+    let heading = Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0);
+    let Some(y_b) = z_b.cross(&heading).try_normalize(1e-6) else {
+        return level;
+    };
+    let x_b = y_b.cross(&z_b);
+    let m = nalgebra::Matrix3::from_columns(&[x_b, y_b, z_b]);
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(m),
+    );
+    [q.w, q.i, q.j, q.k]
+}
+
+/// ATTITUDE_TARGET (83). CHADC commands thrust and moments directly, with no attitude loop, so
+/// the attitude given is the one the reference acceleration and heading imply; the thrust is the
+/// commanded U1 as a fraction of the maximum; no body-rate setpoint (their ignore bits are set).
+fn attitude_target(st: &VehicleStatus) -> MavMessage {
+    let t = &st.target;
+    let q = attitude_for_acceleration(t.acc_ned_mps2, t.yaw_ned_rad, t.gravity_mps2);
+    MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        q: q.map(|c| c as f32),
+        body_roll_rate: 0.0,
+        body_pitch_rate: 0.0,
+        body_yaw_rate: 0.0,
+        thrust: t.thrust as f32,
+        type_mask: AttitudeTargetTypemask::from_bits_retain(1 | 2 | 4),
+    })
+}
+
+/// POSITION_TARGET_LOCAL_NED (85): the reference the controller tracks, every field set.
+fn position_target_local_ned(st: &VehicleStatus) -> MavMessage {
+    let t = &st.target;
+    let (p, v, a) = (t.pos_ned_m, t.vel_ned_mps, t.acc_ned_mps2);
+    MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+        afx: a.x as f32,
+        afy: a.y as f32,
+        afz: a.z as f32,
+        yaw: crate::control::reference::wrap_pi(t.yaw_ned_rad) as f32,
+        yaw_rate: t.yaw_rate_ned_radps as f32,
+        type_mask: PositionTargetTypemask::empty(),
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// Motor outputs (us) of rotors 1..4 from their speeds: thrust goes as speed squared and PWM
+/// linearly with thrust, 1000 us at rest to 2000 us at full speed; 900 us disarmed.
+fn motor_pwm_us(st: &VehicleStatus) -> [f64; 4] {
+    let w_max = st.rotor_max_radps.max(1e-9);
+    st.rotor_speeds_radps.map(|w| {
+        if st.armed {
+            let frac = (w / w_max).clamp(0.0, 1.0);
+            PWM_MIN_US + (PWM_MAX_US - PWM_MIN_US) * frac * frac
+        } else {
+            PWM_DISARMED_US
+        }
+    })
+}
+
+/// SERVO_OUTPUT_RAW (36): rotors 1..4 (front, right, rear, left) on outputs 1..4.
+fn servo_output_raw(st: &VehicleStatus) -> MavMessage {
+    let pwm = motor_pwm_us(st).map(|u| u.round() as u16);
+    MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+        time_usec: st.time_us as u32,
+        servo1_raw: pwm[0],
+        servo2_raw: pwm[1],
+        servo3_raw: pwm[2],
+        servo4_raw: pwm[3],
+        servo5_raw: 0,
+        servo6_raw: 0,
+        servo7_raw: 0,
+        servo8_raw: 0,
+        port: 0,
+        servo9_raw: 0,
+        servo10_raw: 0,
+        servo11_raw: 0,
+        servo12_raw: 0,
+        servo13_raw: 0,
+        servo14_raw: 0,
+        servo15_raw: 0,
+        servo16_raw: 0,
+    })
+}
+
+/// ACTUATOR_OUTPUT_STATUS (375): the same outputs; `active` is their count, as PX4 sends it.
+fn actuator_output_status(st: &VehicleStatus) -> MavMessage {
+    let mut actuator = [0.0f32; 32];
+    for (a, u) in actuator.iter_mut().zip(motor_pwm_us(st)) {
+        *a = u as f32;
+    }
+    MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
+        time_usec: st.time_us,
+        active: 4,
+        actuator,
+    })
+}
+
+/// ESTIMATOR_STATUS (230): no estimator runs (the vehicle flies on its true state), so every
+/// solution flag is good, the innovation test ratios are 0 and the accuracies exact.
+fn estimator_status(st: &VehicleStatus) -> MavMessage {
+    MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+        time_usec: st.time_us,
+        vel_ratio: 0.0,
+        pos_horiz_ratio: 0.0,
+        pos_vert_ratio: 0.0,
+        mag_ratio: 0.0,
+        hagl_ratio: 0.0,
+        tas_ratio: 0.0,
+        pos_horiz_accuracy: 0.0,
+        pos_vert_accuracy: 0.0,
+        flags: EstimatorStatusFlags::from_bits_retain(ESTIMATOR_FLAGS),
     })
 }
 

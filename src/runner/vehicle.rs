@@ -20,8 +20,10 @@ use crate::control::ControllerKind;
 use crate::disturbance::{FailureConfig, FailureSchedule};
 use crate::frames;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
+use crate::link::telemetry::TargetStatus;
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
 use crate::plant::RotorConfig;
+use crate::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::{Drive, Sim};
 
 /// Battery model: a 4S 5 Ah LiPo drawing current with thrust; it never drops below half
@@ -47,6 +49,8 @@ pub struct Vehicle {
     mission: MissionProtocol,
     /// The autopilot's events not yet taken by the station ([`Vehicle::take_events`]).
     events: EventQueue,
+    /// What the sensors read (telemetry only: the flight code uses the true state).
+    sensors: Sensors,
 }
 
 impl Vehicle {
@@ -100,6 +104,10 @@ impl Vehicle {
             let _ = params.set_initial(p, v);
         }
         let hover_thrust_n = sim.params().hover_thrust_n();
+        let sensors = Sensors::new(SensorConfig::from_params(
+            &params,
+            sim.params().gravity_mps2,
+        ));
         let autopilot = Autopilot::new(config.home);
         let status = VehicleStatus {
             home: config.home,
@@ -120,6 +128,7 @@ impl Vehicle {
                 component_id: COMPONENT_ID,
             }),
             events: EventQueue::new(),
+            sensors,
         };
         v.refresh_status();
         Ok(v)
@@ -273,6 +282,32 @@ impl Vehicle {
         s.battery_remaining = remaining;
         s.battery_used_mah = self.battery_used_mah;
         s.battery_v = 4.0 * (3.5 + 0.7 * remaining) - 0.01 * s.battery_a;
+        // Sensors (a feed at an unchanged time is a no-op), rotor outputs, the setpoint.
+        self.sensors.feed(&Truth {
+            time_us: s.time_us,
+            pos_ned_m: s.pos_ned_m,
+            vel_ned_mps: s.vel_ned_mps,
+            euler_ned_rad: s.euler_ned_rad,
+            rates_frd_radps: s.rates_frd_radps,
+            home: s.home,
+        });
+        s.sensors = *self.sensors.outputs();
+        s.rotor_speeds_radps = self.sim.rotor_speeds_radps();
+        let pp = self.sim.params();
+        s.rotor_max_radps = self
+            .sim
+            .rotor_max_speed_radps()
+            .unwrap_or_else(|| (2.0 * self.hover_thrust_n / (4.0 * pp.thrust_coeff_ns2)).sqrt());
+        let r = &snap.reference;
+        s.target = TargetStatus {
+            pos_ned_m: frames::nwu_to_ned(r.pos_m),
+            vel_ned_mps: frames::nwu_to_ned(r.vel_mps),
+            acc_ned_mps2: frames::nwu_to_ned(r.acc_mps2),
+            yaw_ned_rad: frames::yaw_paper_to_ned(r.yaw_rad),
+            yaw_rate_ned_radps: frames::yaw_paper_to_ned(r.yaw_rate_radps),
+            thrust: (snap.u_cmd[0] / (2.0 * self.hover_thrust_n)).clamp(0.0, 1.0),
+            gravity_mps2: pp.gravity_mps2,
+        };
     }
 
     fn apply_rotors(&mut self) {
@@ -322,6 +357,11 @@ impl Vehicle {
             }
             SimDragEn => self.sim.set_drag(self.params.i(SimDragEn) != 0),
             SimMot1Eff | SimMot2Eff | SimMot3Eff | SimMot4Eff => self.apply_rotors(),
+            _ if crate::sensors::params::is_sensor_param(p) => {
+                let g = self.sim.params().gravity_mps2;
+                self.sensors
+                    .configure(SensorConfig::from_params(&self.params, g));
+            }
             _ => {}
         }
         Ok(())

@@ -69,7 +69,7 @@ pub fn pressure_pa(alt_m: f64) -> f64 {
 /// Pressure altitude (m): the standard altitude at which the pressure is `pressure_pa` (a
 /// barometric altimeter set to 1013.25 hPa). A non-positive pressure gives [`MAX_ALT_M`].
 pub fn pressure_altitude_m(pressure_pa: f64) -> f64 {
-    if !(pressure_pa > 0.0) {
+    if pressure_pa.is_nan() || pressure_pa <= 0.0 {
         return MAX_ALT_M;
     }
     let h = if pressure_pa >= tropopause_pressure_pa() {
