@@ -1,4 +1,4 @@
-//! Per-step cost of the plant, the controllers and the whole scenario-1 tick.
+//! Per-step cost of the plant, the controllers, the whole scenario-1 tick and the sensor model.
 
 use std::path::Path;
 
@@ -8,6 +8,7 @@ use nalgebra::Vector3;
 use chadc_sitl::config::Scenario;
 use chadc_sitl::control::{AttSmc, Chadc, Controller, ControllerConfig, Reference};
 use chadc_sitl::plant::{EulerTrig, PlantParams, PlantState, rk4_step};
+use chadc_sitl::sensors::{SensorConfig, Sensors, Truth};
 use chadc_sitl::sim::{Drive, Sim};
 
 fn benches(c: &mut Criterion) {
@@ -69,6 +70,24 @@ fn benches(c: &mut Criterion) {
                 sim = Sim::new(&s).unwrap();
             }
             std::hint::black_box(sim.tick(Drive::Closed(&r)).state.pos_m.z);
+        })
+    });
+    c.bench_function("sensors_feed", |b| {
+        // Default noise levels and rates: IMU every tick, magnetometer, barometer and GPS due
+        // at their rates, so the mean includes their share.
+        let mut sensors = Sensors::new(SensorConfig::default());
+        let mut truth = Truth {
+            time_us: 0,
+            pos_ned_m: Vector3::new(1.0, -2.0, -10.0),
+            vel_ned_mps: Vector3::new(0.5, 0.1, -0.2),
+            euler_ned_rad: Vector3::new(0.05, -0.02, 1.0),
+            rates_frd_radps: Vector3::new(0.01, 0.02, -0.03),
+            home: chadc_sitl::frames::Geodetic::default(),
+        };
+        b.iter(|| {
+            truth.time_us += 1000;
+            sensors.feed(&truth);
+            std::hint::black_box(sensors.outputs().imu.accel_frd_mps2.z);
         })
     });
 }
