@@ -1,8 +1,10 @@
 //! Telemetry: what the vehicle looks like on the wire ([`VehicleStatus`], plain data in MAVLink
 //! frames and units), a per-link stream scheduler at PX4 SITL rates, and the message builders.
 //!
-//! Owns stream intervals only; never sees sockets, the simulation or the autopilot. The research
-//! streams (names fixed, documented in the README) are:
+//! Owns stream intervals only; never sees sockets, the simulation or the autopilot. HIGHRES_IMU,
+//! SCALED_IMU, SCALED_PRESSURE and GPS_RAW_INT carry the sensor model's samples
+//! ([`crate::sensors`]); HIL_STATE_QUATERNION, ODOMETRY and the rest carry the true state. The
+//! research streams (names fixed, documented in the README) are:
 //!
 //! - `WIND_COV`: true wind (mean + turbulence), m/s NED; `var_horiz` / `var_vert` = 0.
 //! - `DEBUG_VECT` (paper frame NWU/FLU, Eq. 18 order): `D_F` / `D_F_HAT` = true / estimated
@@ -651,7 +653,7 @@ fn altitude(st: &VehicleStatus) -> MavMessage {
 }
 
 /// One standard gravity (m/s^2): the mG of SCALED_IMU and HIL_STATE_QUATERNION.
-const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
+const STANDARD_GRAVITY_MPS2: f64 = crate::sensors::atmosphere::G0_MPS2;
 /// SCALED_IMU carries milli-units: mG, mrad/s, mgauss.
 const MILLI: f64 = 1000.0;
 /// SERVO_OUTPUT_RAW / ACTUATOR_OUTPUT_STATUS PWM: disarmed, zero thrust, full thrust (us).
