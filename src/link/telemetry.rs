@@ -154,6 +154,13 @@ pub struct TargetStatus {
     pub thrust: f64,
     /// Gravity of the plant (m/s^2), for the attitude the reference acceleration implies.
     pub gravity_mps2: f64,
+    /// Flying an attitude-level setpoint (offboard attitude): the position reference above is
+    /// the last one and not tracked.
+    pub attitude_level: bool,
+    /// The attitude setpoint (w, x, y, z; FRD in NED) when one is flown.
+    pub attitude_q_ned: Option<[f64; 4]>,
+    /// The body-rate setpoints (rad/s, FRD) when flown, per axis.
+    pub body_rates_frd_radps: [Option<f64>; 3],
 }
 
 impl Default for VehicleStatus {
@@ -799,19 +806,21 @@ fn odometry(st: &VehicleStatus) -> MavMessage {
 }
 
 /// The attitude a multicopter needs to follow an acceleration `acc_ned` with heading `yaw`:
-/// body z (down) against the required specific force, body x towards the heading (the usual
-/// differential-flatness construction). Level at that heading when the force vanishes.
+/// body z (down) against the required specific force, body x in the vertical plane of the
+/// heading, so the attitude's yaw is `yaw` (the usual differential-flatness construction).
+/// Level at that heading when the force vanishes.
 fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -> [f64; 4] {
     let force = acc_ned - Vector3::new(0.0, 0.0, g_mps2);
     let level = frames::quaternion_from_euler_ned(0.0, 0.0, yaw_rad);
     let Some(z_b) = (-force).try_normalize(1e-6) else {
         return level;
     };
-    let heading = Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0);
-    let Some(y_b) = z_b.cross(&heading).try_normalize(1e-6) else {
+    // The horizontal axis perpendicular to the heading.
+    let side = Vector3::new(-yaw_rad.sin(), yaw_rad.cos(), 0.0);
+    let Some(x_b) = side.cross(&z_b).try_normalize(1e-6) else {
         return level;
     };
-    let x_b = y_b.cross(&z_b);
+    let y_b = z_b.cross(&x_b);
     let m = nalgebra::Matrix3::from_columns(&[x_b, y_b, z_b]);
     let q = nalgebra::UnitQuaternion::from_rotation_matrix(
         &nalgebra::Rotation3::from_matrix_unchecked(m),
@@ -819,26 +828,47 @@ fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -
     [q.w, q.i, q.j, q.k]
 }
 
-/// ATTITUDE_TARGET (83). CHADC commands thrust and moments directly, with no attitude loop, so
-/// the attitude given is the one the reference acceleration and heading imply; the thrust is the
-/// commanded U1 as a fraction of the maximum; no body-rate setpoint (their ignore bits are set).
+/// ATTITUDE_TARGET (83). Flying an attitude-level setpoint (offboard attitude), that setpoint:
+/// its attitude and body rates, an ignore bit for each field it leaves free. Flying a position
+/// reference, CHADC commands thrust and moments directly, with no attitude loop, so the attitude
+/// given is the one the reference acceleration and heading imply, with no body-rate setpoint.
+/// The thrust is the commanded U1 as a fraction of the maximum.
 fn attitude_target(st: &VehicleStatus) -> MavMessage {
     let t = &st.target;
-    let q = attitude_for_acceleration(t.acc_ned_mps2, t.yaw_ned_rad, t.gravity_mps2);
+    let implied = attitude_for_acceleration(t.acc_ned_mps2, t.yaw_ned_rad, t.gravity_mps2);
+    let (q, rates) = if t.attitude_level {
+        (t.attitude_q_ned.unwrap_or(implied), t.body_rates_frd_radps)
+    } else {
+        (implied, [None; 3])
+    };
+    // Bits 0-2: body roll / pitch / yaw rate ignored; bit 7: attitude ignored.
+    let mut mask = 0u8;
+    for (k, r) in rates.iter().enumerate() {
+        if r.is_none() {
+            mask |= 1 << k;
+        }
+    }
+    if t.attitude_level && t.attitude_q_ned.is_none() {
+        mask |= 128;
+    }
+    let rate = |k: usize| rates[k].unwrap_or(0.0) as f32;
     MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
         time_boot_ms: st.time_boot_ms(),
         q: q.map(|c| c as f32),
-        body_roll_rate: 0.0,
-        body_pitch_rate: 0.0,
-        body_yaw_rate: 0.0,
+        body_roll_rate: rate(0),
+        body_pitch_rate: rate(1),
+        body_yaw_rate: rate(2),
         thrust: t.thrust as f32,
-        type_mask: AttitudeTargetTypemask::from_bits_retain(1 | 2 | 4),
+        type_mask: AttitudeTargetTypemask::from_bits_retain(mask),
     })
 }
 
-/// POSITION_TARGET_LOCAL_NED (85): the reference the controller tracks, every field set.
+/// POSITION_TARGET_LOCAL_NED (85): the reference the controller tracks, every field set; every
+/// field marked ignored while an attitude-level setpoint is flown instead.
 fn position_target_local_ned(st: &VehicleStatus) -> MavMessage {
     let t = &st.target;
+    // x y z, vx vy vz, ax ay az, yaw, yaw rate (bit 9, force, stays clear).
+    let ignore_all = 0b1101_1111_1111;
     let (p, v, a) = (t.pos_ned_m, t.vel_ned_mps, t.acc_ned_mps2);
     MavMessage::POSITION_TARGET_LOCAL_NED(POSITION_TARGET_LOCAL_NED_DATA {
         time_boot_ms: st.time_boot_ms(),
@@ -853,7 +883,11 @@ fn position_target_local_ned(st: &VehicleStatus) -> MavMessage {
         afz: a.z as f32,
         yaw: crate::control::reference::wrap_pi(t.yaw_ned_rad) as f32,
         yaw_rate: t.yaw_rate_ned_radps as f32,
-        type_mask: PositionTargetTypemask::empty(),
+        type_mask: PositionTargetTypemask::from_bits_retain(if t.attitude_level {
+            ignore_all
+        } else {
+            0
+        }),
         coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
     })
 }
@@ -1079,5 +1113,58 @@ mod tests {
         assert_eq!(g.alt, 498_000);
         assert_eq!(g.lat, 473_977_420);
         assert_eq!(g.hdg, 35943);
+    }
+
+    #[test]
+    fn attitude_target_is_the_flown_setpoint_or_the_one_the_reference_implies() {
+        // A position reference accelerating 2 m/s^2 north: the nose pitches down (negative
+        // pitch, FRD) by atan(2 / g), wings level, heading kept.
+        let mut st = VehicleStatus::default();
+        st.target.acc_ned_mps2 = Vector3::new(2.0, 0.0, 0.0);
+        st.target.yaw_ned_rad = 0.5;
+        st.target.gravity_mps2 = 9.81;
+        st.target.thrust = 0.55;
+        let MavMessage::ATTITUDE_TARGET(a) = attitude_target(&st) else {
+            panic!()
+        };
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            f64::from(a.q[0]),
+            f64::from(a.q[1]),
+            f64::from(a.q[2]),
+            f64::from(a.q[3]),
+        ));
+        let nose = q * Vector3::x();
+        let down = q * Vector3::z();
+        // Body z against the specific force (2, 0, -g): tilted towards north.
+        let want_down = Vector3::new(-2.0, 0.0, 9.81).normalize();
+        assert!((down - want_down).norm() < 1e-6, "{down:?}");
+        assert!((nose.y.atan2(nose.x) - 0.5).abs() < 1e-6, "heading kept");
+        assert_eq!((a.type_mask.bits(), a.thrust), (7, 0.55));
+        let MavMessage::POSITION_TARGET_LOCAL_NED(p) = position_target_local_ned(&st) else {
+            panic!()
+        };
+        assert_eq!(p.type_mask.bits(), 0);
+
+        // Flying an attitude setpoint with a yaw-rate feed-forward: that setpoint.
+        st.target.attitude_level = true;
+        st.target.attitude_q_ned = Some(frames::quaternion_from_euler_ned(0.1, 0.0, 0.0));
+        st.target.body_rates_frd_radps = [None, None, Some(0.3)];
+        let MavMessage::ATTITUDE_TARGET(a) = attitude_target(&st) else {
+            panic!()
+        };
+        assert_eq!(a.type_mask.bits(), 1 | 2);
+        assert_eq!(a.body_yaw_rate, 0.3);
+        assert!((f64::from(a.q[1]) - (0.05f64).sin()).abs() < 1e-6);
+        // Rates only: the attitude is marked ignored; the position target is not tracked.
+        st.target.attitude_q_ned = None;
+        st.target.body_rates_frd_radps = [Some(0.1), Some(0.0), Some(0.0)];
+        let MavMessage::ATTITUDE_TARGET(a) = attitude_target(&st) else {
+            panic!()
+        };
+        assert_eq!((a.type_mask.bits(), a.body_roll_rate), (128, 0.1));
+        let MavMessage::POSITION_TARGET_LOCAL_NED(p) = position_target_local_ned(&st) else {
+            panic!()
+        };
+        assert_eq!(p.type_mask.bits(), 0b1101_1111_1111);
     }
 }

@@ -307,6 +307,21 @@ impl Vehicle {
             yaw_rate_ned_radps: frames::yaw_paper_to_ned(r.yaw_rate_radps),
             thrust: (snap.u_cmd[0] / (2.0 * self.hover_thrust_n)).clamp(0.0, 1.0),
             gravity_mps2: pp.gravity_mps2,
+            attitude_level: snap.attitude_target.is_some(),
+            attitude_q_ned: snap.attitude_target.and_then(|a| a.attitude).map(|q| {
+                let (roll, pitch, yaw) = q.euler_angles();
+                let e = frames::euler_paper_to_ned(Vector3::new(roll, pitch, yaw));
+                frames::quaternion_from_euler_ned(e.x, e.y, e.z)
+            }),
+            body_rates_frd_radps: snap.attitude_target.map_or([None; 3], |a| {
+                let [p, q, r] = a.body_rates_radps;
+                let frd = frames::rates_flu_to_frd(Vector3::new(
+                    p.unwrap_or(0.0),
+                    q.unwrap_or(0.0),
+                    r.unwrap_or(0.0),
+                ));
+                [p.map(|_| frd.x), q.map(|_| frd.y), r.map(|_| frd.z)]
+            }),
         };
     }
 
