@@ -1,7 +1,10 @@
-//! Runners: headless batch runs ([`batch`]) and the real-time vehicle ([`live`], [`vehicle`]).
+//! Runners: headless batch runs ([`batch`]) and the real-time vehicle: [`station`] (one vehicle
+//! and its links, sans-IO), [`live`] (its sockets, pacing and tlog), [`vehicle`] (the simulation
+//! and autopilot stepped together).
 pub mod batch;
 pub mod live;
 pub mod mission_batch;
+pub mod station;
 pub mod vehicle;
 
 pub use live::{RunArgs, run};
