@@ -1,25 +1,26 @@
-//! The real-time loop: one tokio task owns the vehicle, both links and their sockets. A
-//! `select!` waits for a datagram on either socket or the next tick deadline; ticks are paced
-//! against the wall clock from a fixed start (deadline `k * dt / speed`), so the rate never
-//! drifts, and missed deadlines are caught up by ticking back to back. Everything happens in
-//! this one task: deterministic order, no locks.
+//! The real-time loop: one tokio task owns the [`Station`] (the vehicle and its links) and the
+//! two links' sockets. A `select!` waits for a datagram on either socket or the next tick
+//! deadline; ticks are paced against the wall clock from a fixed start (deadline
+//! `k * dt / speed`), so the rate never drifts, and missed deadlines are caught up by ticking
+//! back to back. Everything happens in this one task: deterministic order, no locks.
 //!
-//! Owns sockets, pacing, shutdown and the tlog file; all protocol logic is in `crate::link`, all
-//! vehicle logic in `crate::autopilot` and the simulation.
+//! Owns sockets, pacing, shutdown, the run statistics and the tlog file; everything the
+//! vehicle says and answers comes from the station.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use tokio::net::UdpSocket;
 
+use super::station::{LinkOutput, Output, Station, link_name};
 use super::vehicle::Vehicle;
 use crate::autopilot::{Param, VehicleConfig};
 use crate::config::Scenario;
 use crate::frames::Geodetic;
 use crate::link::tlog::TlogWriter;
-use crate::link::{Link, LinkKind, MissionBroadcast, Outbox, VehicleApi};
+use crate::link::{LinkKind, VehicleApi};
 
 /// Ticks later than this behind schedule are dropped (the vehicle slows instead of racing).
 const MAX_CATCH_UP: Duration = Duration::from_millis(500);
@@ -174,17 +175,46 @@ impl Lateness {
     }
 }
 
-struct LinkIo {
-    link: Link,
+/// One link's socket.
+struct Wire {
+    kind: LinkKind,
     socket: UdpSocket,
-    peer: SocketAddr,
-    name: &'static str,
-    announced_peer: bool,
+}
+
+impl Wire {
+    fn name(&self) -> &'static str {
+        link_name(self.kind)
+    }
+
+    /// Send the frames to send (non-blocking; a full socket drops the frame), and log frames in
+    /// and out.
+    fn transmit(&self, out: &LinkOutput, tlog: &mut Tlog) {
+        for f in out.rx_frames() {
+            tlog.write(f);
+        }
+        for f in out.tx_frames() {
+            let _ = self.socket.try_send_to(f, out.dest());
+            tlog.write(f);
+        }
+    }
+}
+
+fn transmit(wires: &[Wire; 2], tlog: &mut Tlog, output: &Output) {
+    for w in wires {
+        w.transmit(output.link(w.kind), tlog);
+    }
 }
 
 struct Tlog(Option<TlogWriter>);
 
 impl Tlog {
+    fn create(path: &Path) -> Result<Self> {
+        let w = TlogWriter::create(path)
+            .with_context(|| format!("creating the tlog {}", path.display()))?;
+        tracing::info!("tlog: {}", path.display());
+        Ok(Tlog(Some(w)))
+    }
+
     fn write(&mut self, frame: &[u8]) {
         if let Some(w) = self.0.as_mut() {
             let us = SystemTime::now()
@@ -197,19 +227,14 @@ impl Tlog {
             }
         }
     }
-}
 
-/// Send every frame of `out` to the link's peer (non-blocking; a full socket drops the frame),
-/// and log frames in and out.
-fn flush(io: &mut LinkIo, out: &mut Outbox, tlog: &mut Tlog) {
-    for f in out.rx_frames() {
-        tlog.write(f);
+    fn finish(&mut self) -> Result<()> {
+        if let Some(mut w) = self.0.take() {
+            w.flush().context("flushing the tlog")?;
+            tracing::info!("tlog: {} frames written", w.frames());
+        }
+        Ok(())
     }
-    for f in out.tx_frames() {
-        let _ = io.socket.try_send_to(f, io.peer);
-        tlog.write(f);
-    }
-    out.clear();
 }
 
 /// Run the live vehicle until Ctrl-C / SIGTERM (or `--duration`).
@@ -287,27 +312,18 @@ async fn run_async(args: RunArgs) -> Result<()> {
             config.home.alt_amsl_m
         );
     }
-    let bind = |addr: SocketAddr, what: &str| {
+    let bind = |kind: LinkKind, addr: SocketAddr| -> Result<Wire> {
+        let what = link_name(kind);
         let s = std::net::UdpSocket::bind(addr)
             .with_context(|| format!("binding the {what} link to {addr}"))?;
         s.set_nonblocking(true)?;
-        UdpSocket::from_std(s).with_context(|| format!("registering the {what} socket"))
+        let socket =
+            UdpSocket::from_std(s).with_context(|| format!("registering the {what} socket"))?;
+        Ok(Wire { kind, socket })
     };
-    let mut links = [
-        LinkIo {
-            link: Link::new(LinkKind::Gcs, config.system_id),
-            socket: bind(config.gcs_local, "GCS")?,
-            peer: config.gcs_remote,
-            name: "GCS",
-            announced_peer: false,
-        },
-        LinkIo {
-            link: Link::new(LinkKind::Api, config.system_id),
-            socket: bind(config.api_local, "API")?,
-            peer: config.api_remote,
-            name: "API",
-            announced_peer: false,
-        },
+    let wires = [
+        bind(LinkKind::Gcs, config.gcs_local)?,
+        bind(LinkKind::Api, config.api_local)?,
     ];
     let mut tlog = Tlog(None);
     if !args.no_tlog {
@@ -318,33 +334,27 @@ async fn run_async(args: RunArgs) -> Result<()> {
                 .unwrap_or(0);
             PathBuf::from(format!("logs/chadc-sitl-{secs}-{}.tlog", config.instance))
         });
-        tlog =
-            Tlog(Some(TlogWriter::create(&path).with_context(|| {
-                format!("creating the tlog {}", path.display())
-            })?));
-        tracing::info!("tlog: {}", path.display());
+        tlog = Tlog::create(&path)?;
     }
-    let mut out = Outbox::new();
-    let mut mission = MissionBroadcast::default();
+    let mut station = Station::new(vehicle, &config);
     // First heartbeat (and every stream) at once.
-    for io in links.iter_mut() {
-        io.link.poll(vehicle.time_us(), &mut vehicle, &mut out);
-        flush(io, &mut out, &mut tlog);
-    }
-    for io in &links {
-        let local = io
+    transmit(&wires, &mut tlog, station.tick());
+    let first_ms = started.elapsed().as_secs_f64() * 1e3;
+    for w in &wires {
+        let local = w
             .socket
             .local_addr()
             .map(|a| a.to_string())
             .unwrap_or_default();
         tracing::info!(
             "{} link: local udp {} -> remote udp {} (sysid {}, compid 1; replies go to whoever speaks)",
-            io.name,
+            w.name(),
             local,
-            io.peer,
+            station.peer(w.kind),
             config.system_id
         );
     }
+    let vehicle = station.vehicle();
     tracing::info!(
         "vehicle: landed and disarmed at {:.6}, {:.6}, {:.1} m AMSL; controller {}; speed x{}; first heartbeat {:.1} ms after start",
         config.home.lat_deg,
@@ -354,7 +364,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
             .map(|k| k.name())
             .unwrap_or("?"),
         args.speed,
-        started.elapsed().as_secs_f64() * 1e3
+        first_ms
     );
 
     let tick_wall = Duration::from_secs_f64(vehicle.dt_s() / args.speed);
@@ -384,7 +394,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
                         break;
                     }
                     lateness.record(now.saturating_duration_since(next_deadline));
-                    tick_once(&mut links, &mut vehicle, &mut out, &mut tlog, &mut mission);
+                    transmit(&wires, &mut tlog, station.tick());
                     ticks_since_epoch += 1;
                     next_deadline = epoch + tick_wall.mul_f64(ticks_since_epoch as f64 + 1.0);
                     let now = Instant::now();
@@ -402,47 +412,51 @@ async fn run_async(args: RunArgs) -> Result<()> {
                         break;
                     }
                 }
-                if end_us.is_some_and(|e| vehicle.time_us() >= e) {
+                if end_us.is_some_and(|e| station.vehicle().time_us() >= e) {
                     break;
                 }
                 if args.stats && last_stats.elapsed() >= Duration::from_secs(10) {
                     last_stats = Instant::now();
-                    log_stats(&lateness, wall0, vt0, &vehicle, args.speed, dropped_ticks);
+                    log_stats(&lateness, wall0, vt0, station.vehicle(), args.speed, dropped_ticks);
                 }
             }
             // A datagram on one link: handle it, then give the other link one datagram too, so a
             // flood on one socket can neither starve the other nor (the tick branch comes first)
             // the vehicle.
-            r = links[0].socket.recv_from(&mut buf_gcs) => {
+            r = wires[0].socket.recv_from(&mut buf_gcs) => {
                 if let Ok((n, from)) = r {
-                    handle_rx(&mut links, 0, (&buf_gcs[..n], from), &mut vehicle, &mut out, &mut tlog, &mut mission);
+                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
                 }
-                if let Ok((n, from)) = links[1].socket.try_recv_from(&mut buf_api) {
-                    handle_rx(&mut links, 1, (&buf_api[..n], from), &mut vehicle, &mut out, &mut tlog, &mut mission);
+                if let Ok((n, from)) = wires[1].socket.try_recv_from(&mut buf_api) {
+                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
                 }
             }
-            r = links[1].socket.recv_from(&mut buf_api) => {
+            r = wires[1].socket.recv_from(&mut buf_api) => {
                 if let Ok((n, from)) = r {
-                    handle_rx(&mut links, 1, (&buf_api[..n], from), &mut vehicle, &mut out, &mut tlog, &mut mission);
+                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
                 }
-                if let Ok((n, from)) = links[0].socket.try_recv_from(&mut buf_gcs) {
-                    handle_rx(&mut links, 0, (&buf_gcs[..n], from), &mut vehicle, &mut out, &mut tlog, &mut mission);
+                if let Ok((n, from)) = wires[0].socket.try_recv_from(&mut buf_gcs) {
+                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
                 }
             }
         }
     }
     if args.stats {
-        log_stats(&lateness, wall0, vt0, &vehicle, args.speed, dropped_ticks);
+        log_stats(
+            &lateness,
+            wall0,
+            vt0,
+            station.vehicle(),
+            args.speed,
+            dropped_ticks,
+        );
     }
-    if let Some(mut w) = tlog.0.take() {
-        w.flush().context("flushing the tlog")?;
-        tracing::info!("tlog: {} frames written", w.frames());
-    }
-    for io in &links {
-        let s = io.link.stats();
+    tlog.finish()?;
+    for w in &wires {
+        let s = station.link(w.kind).stats();
         tracing::info!(
             "{} link: {} datagrams / {} frames in, {} frames out",
-            io.name,
+            w.name(),
             s.rx_datagrams,
             s.rx_frames,
             s.tx_frames
@@ -450,7 +464,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
     }
     tracing::info!(
         "stopped at vehicle time {:.1} s",
-        vehicle.time_us() as f64 * 1e-6
+        station.vehicle().time_us() as f64 * 1e-6
     );
     Ok(())
 }
@@ -476,87 +490,4 @@ fn log_stats(
         speed,
         dropped
     );
-}
-
-fn handle_rx(
-    links: &mut [LinkIo; 2],
-    i: usize,
-    (datagram, from): (&[u8], SocketAddr),
-    vehicle: &mut Vehicle,
-    out: &mut Outbox,
-    tlog: &mut Tlog,
-    mission: &mut MissionBroadcast,
-) {
-    let now = vehicle.time_us();
-    {
-        let io = &mut links[i];
-        io.link.handle_datagram(datagram, now, vehicle, out);
-        // Only a datagram with a CRC-valid MAVLink frame makes its sender the peer: garbage
-        // cannot hijack the telemetry.
-        if out.rx_frames().next().is_some() && (io.peer != from || !io.announced_peer) {
-            tracing::info!("{} link: peer {} spoke; replies go there", io.name, from);
-            io.peer = from;
-            io.announced_peer = true;
-        }
-    }
-    let changed: Vec<Param> = std::mem::take(&mut out.params_changed);
-    flush(&mut links[i], out, tlog);
-    // Echo parameter changes on the other link, as PX4 broadcasts PARAM_VALUE.
-    if !changed.is_empty() {
-        let other = 1 - i;
-        for p in changed {
-            links[other].link.send_param(p, vehicle.params(), out);
-        }
-        flush(&mut links[other], out, tlog);
-    }
-    after_vehicle_change(links, vehicle, out, tlog, mission);
-}
-
-/// Heartbeats on a mode / arm change and STATUSTEXTs, to every link.
-fn after_vehicle_change(
-    links: &mut [LinkIo; 2],
-    vehicle: &mut Vehicle,
-    out: &mut Outbox,
-    tlog: &mut Tlog,
-    mission: &mut MissionBroadcast,
-) {
-    let events = vehicle.take_events();
-    if mission.collect(vehicle, events.mission()) {
-        for io in links.iter_mut() {
-            mission.send(&mut io.link, out);
-            flush(io, out, tlog);
-        }
-    }
-    let hb = events.heartbeat_due();
-    if !hb && events.texts().next().is_none() {
-        return;
-    }
-    for io in links.iter_mut() {
-        if hb {
-            io.link.send_heartbeat(vehicle.status(), out);
-        }
-        for (severity, text) in events.texts() {
-            io.link.send_statustext(severity, text, out);
-        }
-        flush(io, out, tlog);
-    }
-    for (_, text) in events.texts() {
-        tracing::info!("vehicle: {text}");
-    }
-}
-
-fn tick_once(
-    links: &mut [LinkIo; 2],
-    vehicle: &mut Vehicle,
-    out: &mut Outbox,
-    tlog: &mut Tlog,
-    mission: &mut MissionBroadcast,
-) {
-    vehicle.tick();
-    after_vehicle_change(links, vehicle, out, tlog, mission);
-    let now = vehicle.time_us();
-    for io in links.iter_mut() {
-        io.link.poll(now, vehicle, out);
-        flush(io, out, tlog);
-    }
 }
