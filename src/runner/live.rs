@@ -4,7 +4,7 @@
 //! `k * dt / speed`), so the rate never drifts, and missed deadlines are caught up by ticking
 //! back to back. Everything happens in this one task: deterministic order, no locks.
 //!
-//! Owns sockets, pacing, shutdown, the run statistics and the tlog file; everything the
+//! Owns sockets, pacing, shutdown, the run statistics and the tlog files; everything the
 //! vehicle says and answers comes from the station.
 
 use std::net::SocketAddr;
@@ -45,10 +45,12 @@ pub struct RunArgs {
     /// Mission to store at start (QGC .plan, or .waypoints): flown when Mission mode starts.
     #[arg(long)]
     pub mission: Option<PathBuf>,
-    /// tlog path (default: logs/chadc-sitl-<unix time>-<instance>.tlog).
+    /// The GCS link's tlog (default: logs/chadc-sitl-<unix time>-<instance>.tlog); the API
+    /// link's is written beside it, named with `-api` before the extension. One file per link:
+    /// every frame that came in or went out on it.
     #[arg(long)]
     pub tlog: Option<PathBuf>,
-    /// Do not write a tlog.
+    /// Do not write tlogs.
     #[arg(long)]
     pub no_tlog: bool,
     /// Print the parameter table (Markdown: name, type, default, range, unit, meaning) and exit.
@@ -175,10 +177,11 @@ impl Lateness {
     }
 }
 
-/// One link's socket.
+/// One link's socket and tlog.
 struct Wire {
     kind: LinkKind,
     socket: UdpSocket,
+    tlog: Tlog,
 }
 
 impl Wire {
@@ -188,20 +191,20 @@ impl Wire {
 
     /// Send the frames to send (non-blocking; a full socket drops the frame), and log frames in
     /// and out.
-    fn transmit(&self, out: &LinkOutput, tlog: &mut Tlog) {
+    fn transmit(&mut self, out: &LinkOutput) {
         for f in out.rx_frames() {
-            tlog.write(f);
+            self.tlog.write(f);
         }
         for f in out.tx_frames() {
             let _ = self.socket.try_send_to(f, out.dest());
-            tlog.write(f);
+            self.tlog.write(f);
         }
     }
 }
 
-fn transmit(wires: &[Wire; 2], tlog: &mut Tlog, output: &Output) {
-    for w in wires {
-        w.transmit(output.link(w.kind), tlog);
+fn transmit(wires: &mut [Wire; 2], output: &Output) {
+    for w in wires.iter_mut() {
+        w.transmit(output.link(w.kind));
     }
 }
 
@@ -228,13 +231,35 @@ impl Tlog {
         }
     }
 
-    fn finish(&mut self) -> Result<()> {
+    fn finish(&mut self, link: &str) -> Result<()> {
         if let Some(mut w) = self.0.take() {
             w.flush().context("flushing the tlog")?;
-            tracing::info!("tlog: {} frames written", w.frames());
+            tracing::info!("{link} tlog: {} frames written", w.frames());
         }
         Ok(())
     }
+}
+
+/// The tlog paths of the GCS and the API link: `--tlog PATH` names the GCS link's, the API
+/// link's is beside it with `-api` before the extension (one file per link, so each holds one
+/// sequence of our frames and log tools count no false losses).
+fn tlog_paths(args: &RunArgs, instance: u8) -> (PathBuf, PathBuf) {
+    let gcs = args.tlog.clone().unwrap_or_else(|| {
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        PathBuf::from(format!("logs/chadc-sitl-{secs}-{instance}.tlog"))
+    });
+    let stem = gcs
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let api = match gcs.extension() {
+        Some(ext) => gcs.with_file_name(format!("{stem}-api.{}", ext.to_string_lossy())),
+        None => gcs.with_file_name(format!("{stem}-api")),
+    };
+    (gcs, api)
 }
 
 /// Run the live vehicle until Ctrl-C / SIGTERM (or `--duration`).
@@ -312,33 +337,28 @@ async fn run_async(args: RunArgs) -> Result<()> {
             config.home.alt_amsl_m
         );
     }
-    let bind = |kind: LinkKind, addr: SocketAddr| -> Result<Wire> {
+    let bind = |kind: LinkKind, addr: SocketAddr, tlog: Tlog| -> Result<Wire> {
         let what = link_name(kind);
         let s = std::net::UdpSocket::bind(addr)
             .with_context(|| format!("binding the {what} link to {addr}"))?;
         s.set_nonblocking(true)?;
         let socket =
             UdpSocket::from_std(s).with_context(|| format!("registering the {what} socket"))?;
-        Ok(Wire { kind, socket })
+        Ok(Wire { kind, socket, tlog })
     };
-    let wires = [
-        bind(LinkKind::Gcs, config.gcs_local)?,
-        bind(LinkKind::Api, config.api_local)?,
+    let (tlog_gcs, tlog_api) = if args.no_tlog {
+        (Tlog(None), Tlog(None))
+    } else {
+        let (gcs, api) = tlog_paths(&args, config.instance);
+        (Tlog::create(&gcs)?, Tlog::create(&api)?)
+    };
+    let mut wires = [
+        bind(LinkKind::Gcs, config.gcs_local, tlog_gcs)?,
+        bind(LinkKind::Api, config.api_local, tlog_api)?,
     ];
-    let mut tlog = Tlog(None);
-    if !args.no_tlog {
-        let path = args.tlog.clone().unwrap_or_else(|| {
-            let secs = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0);
-            PathBuf::from(format!("logs/chadc-sitl-{secs}-{}.tlog", config.instance))
-        });
-        tlog = Tlog::create(&path)?;
-    }
     let mut station = Station::new(vehicle, &config);
     // First heartbeat (and every stream) at once.
-    transmit(&wires, &mut tlog, station.tick());
+    transmit(&mut wires, station.tick());
     let first_ms = started.elapsed().as_secs_f64() * 1e3;
     for w in &wires {
         let local = w
@@ -394,7 +414,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
                         break;
                     }
                     lateness.record(now.saturating_duration_since(next_deadline));
-                    transmit(&wires, &mut tlog, station.tick());
+                    transmit(&mut wires, station.tick());
                     ticks_since_epoch += 1;
                     next_deadline = epoch + tick_wall.mul_f64(ticks_since_epoch as f64 + 1.0);
                     let now = Instant::now();
@@ -425,18 +445,18 @@ async fn run_async(args: RunArgs) -> Result<()> {
             // the vehicle.
             r = wires[0].socket.recv_from(&mut buf_gcs) => {
                 if let Ok((n, from)) = r {
-                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
+                    transmit(&mut wires, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
                 }
                 if let Ok((n, from)) = wires[1].socket.try_recv_from(&mut buf_api) {
-                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
+                    transmit(&mut wires, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
                 }
             }
             r = wires[1].socket.recv_from(&mut buf_api) => {
                 if let Ok((n, from)) = r {
-                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
+                    transmit(&mut wires, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
                 }
                 if let Ok((n, from)) = wires[0].socket.try_recv_from(&mut buf_gcs) {
-                    transmit(&wires, &mut tlog, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
+                    transmit(&mut wires, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
                 }
             }
         }
@@ -451,8 +471,8 @@ async fn run_async(args: RunArgs) -> Result<()> {
             dropped_ticks,
         );
     }
-    tlog.finish()?;
-    for w in &wires {
+    for w in wires.iter_mut() {
+        w.tlog.finish(w.name())?;
         let s = station.link(w.kind).stats();
         tracing::info!(
             "{} link: {} datagrams / {} frames in, {} frames out",
@@ -490,4 +510,36 @@ fn log_stats(
         speed,
         dropped
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_link_has_its_own_tlog_the_api_one_named_after_the_gcs_one() {
+        let args = RunArgs {
+            tlog: Some(PathBuf::from("out/flight.tlog")),
+            ..RunArgs::default()
+        };
+        assert_eq!(
+            tlog_paths(&args, 0),
+            (
+                PathBuf::from("out/flight.tlog"),
+                PathBuf::from("out/flight-api.tlog")
+            )
+        );
+        let args = RunArgs {
+            tlog: Some(PathBuf::from("flight")),
+            ..RunArgs::default()
+        };
+        assert_eq!(tlog_paths(&args, 0).1, PathBuf::from("flight-api"));
+        let (gcs, api) = tlog_paths(&RunArgs::default(), 3);
+        let (gcs, api) = (gcs.to_string_lossy(), api.to_string_lossy());
+        assert!(
+            gcs.starts_with("logs/chadc-sitl-") && gcs.ends_with("-3.tlog"),
+            "{gcs}"
+        );
+        assert_eq!(api, gcs.replace("-3.tlog", "-3-api.tlog"));
+    }
 }

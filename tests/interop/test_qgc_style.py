@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime
 import math
+import re
 import struct
 import subprocess
 import sys
@@ -81,3 +82,54 @@ def test_tlog_read_end_to_end_by_mavlogdump_after_sigterm(tmp_path):
     for kind in ["HEARTBEAT", "GLOBAL_POSITION_INT", "PARAM_VALUE", "PARAM_REQUEST_READ"]:
         assert kind in kinds, f"{kind} missing from the tlog dump ({sorted(kinds)[:20]})"
     assert "BAD_DATA" not in kinds, "the tlog has frames mavlogdump could not parse"
+
+
+def test_one_tlog_per_link_and_mavlogdump_counts_no_lost_frame(tmp_path):
+    """Each link has its own tlog (`--tlog PATH` for the GCS link, PATH with `-api` for the API
+    link), so each file holds one sequence of the vehicle's frames and mavlogdump's loss counter
+    stays 0 on a clean run (both links in one file looked like thousands of lost packets)."""
+    tlog = tmp_path / "clean.tlog"
+    api_tlog = tmp_path / "clean-api.tlog"
+    s = Sitl(tmp_path, "clean-tlog", tlog=tlog).start()
+    gcs = MavClient(s.gcs_port)
+    api = MavClient(s.api_port, source_system=245, source_component=190)
+    try:
+        gcs.wait_heartbeat(5)
+        api.wait_heartbeat(5)
+        gcs.param_get("CTL_TYPE")
+        api.param_set("MIS_TAKEOFF_ALT", 4.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        gcs.recv("PARAM_VALUE", 5, lambda m: m.param_id == "MIS_TAKEOFF_ALT", "the echo on the GCS link")
+        ack = api.command_long(mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
+        assert ack.result == mavlink.MAV_RESULT_DENIED
+        gcs.recv("GLOBAL_POSITION_INT", 5)
+    finally:
+        gcs.close()
+        api.close()
+        code = s.stop()
+    assert code == 0, f"exit code after SIGTERM: {code}"
+    dump = Path(sys.executable).parent / "mavlogdump.py"
+    for path, client in [(tlog, 255), (api_tlog, 245)]:
+        r = subprocess.run([sys.executable, str(dump), "--show-loss", "--show-source", str(path)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        # pymavlink's tlog reader indexes the file first and keeps the sequence numbers it saw
+        # there, so it reports a bogus loss at the first frame of each source, whatever the file
+        # holds; every other loss it reports is real.
+        sources: set[tuple[int, int]] = set()
+        first_of_source = False
+        lost, frames = [], 0
+        for line in r.stdout.splitlines():
+            if line.startswith("lost "):
+                if not first_of_source:
+                    lost.append(line)
+                continue
+            src = re.search(r"srcSystem=(\d+) srcComponent=(\d+)$", line)
+            if src is None:
+                continue
+            frames += 1
+            key = (int(src.group(1)), int(src.group(2)))
+            first_of_source = key not in sources
+            sources.add(key)
+        assert not lost, f"{path.name}: mavlogdump reports lost frames: {lost[:5]}"
+        assert frames > 100, f"{path.name}: only {frames} frames"
+        assert {sysid for sysid, _ in sources} == {1, client}, f"{path.name}: frames from {sources}"
