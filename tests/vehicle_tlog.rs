@@ -1,10 +1,12 @@
 //! The tlog of a real run: after SIGTERM the process stops cleanly within a few seconds and the
-//! file holds every frame in and out as (8-byte big-endian µs timestamp, frame) records.
+//! file holds every frame in and out as (8-byte big-endian µs timestamp, frame) records; one
+//! file per link, and a frame is logged as out only if it reached the wire.
 
 mod common;
 
 use std::net::UdpSocket;
-use std::process::Command;
+use std::path::Path;
+use std::process::{Child, Command};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use common::vehicle::spawn;
@@ -55,6 +57,38 @@ fn sigterm_stops_cleanly_and_the_tlog_holds_frames_in_and_out() {
     let _ = client.send_to(&frame, gcs);
     std::thread::sleep(Duration::from_millis(500));
 
+    stop(&mut child);
+
+    let (mut from_us, mut from_gcs, mut param_values) = (0, 0, 0);
+    for (ts, f) in records(&path) {
+        assert!(
+            ts >= t0.saturating_sub(1_000_000) && ts < t0 + 120_000_000,
+            "timestamp {ts} vs start {t0}"
+        );
+        let mut reader = MavlinkReader::new(&f[..]);
+        let raw = reader
+            .read_any_raw_message::<MavMessage>()
+            .expect("CRC-valid frame");
+        match raw.system_id() {
+            1 => from_us += 1,
+            255 => from_gcs += 1,
+            _ => {}
+        }
+        if raw.message_id() == 22 {
+            param_values += 1;
+        }
+    }
+    assert!(from_us > 100, "{from_us} frames out");
+    assert_eq!(from_gcs, 1, "the frame in");
+    assert!(
+        param_values > 10,
+        "the parameter list went out: {param_values}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// SIGTERM, then a clean exit within 5 s.
+fn stop(child: &mut Child) {
     let status = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
@@ -76,43 +110,107 @@ fn sigterm_stops_cleanly_and_the_tlog_holds_frames_in_and_out() {
         exit.is_some_and(|s| s.success()),
         "clean stop within 5 s: {exit:?}"
     );
+}
 
-    let bytes = std::fs::read(&path).expect("tlog written");
+/// The (timestamp, frame) records of the tlog at `path`.
+fn records(path: &Path) -> Vec<(u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out = Vec::new();
     let mut i = 0;
-    let (mut records, mut from_us, mut from_gcs, mut param_values) = (0, 0, 0, 0);
     while i < bytes.len() {
         assert!(i + 8 + 8 <= bytes.len(), "truncated record at {i}");
         let ts = u64::from_be_bytes(bytes[i..i + 8].try_into().expect("8 bytes"));
-        assert!(
-            ts >= t0.saturating_sub(1_000_000) && ts < t0 + 120_000_000,
-            "timestamp {ts} vs start {t0}"
-        );
         let f = &bytes[i + 8..];
         let len = match f[0] {
             0xFD => 12 + usize::from(f[1]) + if f[2] & 1 != 0 { 13 } else { 0 },
             0xFE => 8 + usize::from(f[1]),
-            other => panic!("record {records} does not start with a frame: {other:#x}"),
+            other => panic!(
+                "record {} does not start with a frame: {other:#x}",
+                out.len()
+            ),
         };
-        let mut reader = MavlinkReader::new(&f[..len]);
-        let raw = reader
-            .read_any_raw_message::<MavMessage>()
-            .expect("CRC-valid frame");
-        match raw.system_id() {
-            1 => from_us += 1,
-            255 => from_gcs += 1,
-            _ => {}
-        }
-        if raw.message_id() == 22 {
-            param_values += 1;
-        }
-        records += 1;
+        out.push((ts, f[..len].to_vec()));
         i += 8 + len;
     }
-    assert!(from_us > 100, "{from_us} frames out");
-    assert_eq!(from_gcs, 1, "the frame in");
-    assert!(
-        param_values > 10,
-        "the parameter list went out: {param_values}"
+    out
+}
+
+/// Every datagram arriving at `sock` until `stop_after` passes with nothing new (bounded by
+/// `limit` overall), each as its bytes.
+fn drain(sock: UdpSocket, quiet: Duration, limit: Duration) -> Vec<Vec<u8>> {
+    sock.set_read_timeout(Some(Duration::from_millis(20)))
+        .expect("timeout");
+    let mut got = Vec::new();
+    let mut buf = [0u8; 2048];
+    let end = Instant::now() + limit;
+    let mut last = Instant::now();
+    while Instant::now() < end && last.elapsed() < quiet {
+        if let Ok(n) = sock.recv(&mut buf) {
+            got.push(buf[..n].to_vec());
+            last = Instant::now();
+        }
+    }
+    got
+}
+
+/// The first tick's frames reach the wire (HEARTBEAT first, sequence 0, on both links), and each
+/// link's tlog holds exactly the frames its listener received, in order: nothing logged as out
+/// that did not go out. The API link's tlog is the GCS one's name with `-api`.
+#[test]
+fn every_frame_logged_as_out_reached_the_wire_from_the_first_one_on() {
+    let dir = std::env::temp_dir().join(format!("chadc-vehicle-wire-{}", std::process::id()));
+    let path = dir.join("wire.tlog");
+    let api_path = dir.join("wire-api.tlog");
+    let gcs = UdpSocket::bind("127.0.0.1:0").expect("gcs listener");
+    let api = UdpSocket::bind("127.0.0.1:0").expect("api listener");
+    let (mut child, _) = spawn(
+        &["--tlog", path.to_str().expect("utf-8 path")],
+        gcs.local_addr().expect("addr"),
+        api.local_addr().expect("addr"),
     );
+    // Listen on both links until the vehicle has stopped and the sockets are quiet. Each listener
+    // reads on its own thread so neither buffer fills.
+    let listen = |s: UdpSocket| {
+        std::thread::spawn(move || drain(s, Duration::from_millis(1500), Duration::from_secs(20)))
+    };
+    let (gcs_rx, api_rx) = (listen(gcs), listen(api));
+    std::thread::sleep(Duration::from_millis(600));
+    stop(&mut child);
+    let received = [
+        gcs_rx.join().expect("gcs listener"),
+        api_rx.join().expect("api listener"),
+    ];
+    for (rx, tlog) in received.iter().zip([&path, &api_path]) {
+        let out: Vec<Vec<u8>> = records(tlog)
+            .into_iter()
+            .map(|(_, f)| f)
+            .filter(|f| f[0] == 0xFD && f[5] == 1)
+            .collect();
+        assert!(
+            out.len() > 28,
+            "{}: {} frames out",
+            tlog.display(),
+            out.len()
+        );
+        // The first frame on the wire is the first tick's HEARTBEAT, sequence 0.
+        let first = &rx[0];
+        assert_eq!(
+            (first[0], first[4], &first[7..10]),
+            (0xFD, 0, &[0u8, 0, 0][..]),
+            "{}: the first datagram is HEARTBEAT seq 0",
+            tlog.display()
+        );
+        assert_eq!(
+            rx.len(),
+            out.len(),
+            "{}: frames received vs logged as sent",
+            tlog.display()
+        );
+        assert!(
+            rx.iter().zip(&out).all(|(a, b)| a == b),
+            "{}: the tlog's frames out are the frames received, in order",
+            tlog.display()
+        );
+    }
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -177,11 +177,19 @@ impl Lateness {
     }
 }
 
-/// One link's socket and tlog.
+/// One link's sockets, tlog and counters.
 struct Wire {
     kind: LinkKind,
+    /// Receives (tokio: the loop waits on it).
     socket: UdpSocket,
+    /// Sends: a plain handle to the same socket. A tokio socket's `try_send_to` answers
+    /// WouldBlock without trying until the runtime has polled the socket's readiness once, which
+    /// it had not yet done when the first tick's frames went out: they were lost. A `sendto` on
+    /// this handle always reaches the kernel (non-blocking: a full socket buffer drops the frame).
+    sender: std::net::UdpSocket,
     tlog: Tlog,
+    sent: u64,
+    dropped: u64,
 }
 
 impl Wire {
@@ -189,15 +197,20 @@ impl Wire {
         link_name(self.kind)
     }
 
-    /// Send the frames to send (non-blocking; a full socket drops the frame), and log frames in
-    /// and out.
+    /// Log the frames that came in, send the frames to send; a frame is logged only once it went
+    /// out (one that could not be sent is counted as dropped, not logged).
     fn transmit(&mut self, out: &LinkOutput) {
         for f in out.rx_frames() {
             self.tlog.write(f);
         }
         for f in out.tx_frames() {
-            let _ = self.socket.try_send_to(f, out.dest());
-            self.tlog.write(f);
+            match self.sender.send_to(f, out.dest()) {
+                Ok(_) => {
+                    self.sent += 1;
+                    self.tlog.write(f);
+                }
+                Err(_) => self.dropped += 1,
+            }
         }
     }
 }
@@ -342,9 +355,19 @@ async fn run_async(args: RunArgs) -> Result<()> {
         let s = std::net::UdpSocket::bind(addr)
             .with_context(|| format!("binding the {what} link to {addr}"))?;
         s.set_nonblocking(true)?;
+        let sender = s
+            .try_clone()
+            .with_context(|| format!("cloning the {what} socket"))?;
         let socket =
             UdpSocket::from_std(s).with_context(|| format!("registering the {what} socket"))?;
-        Ok(Wire { kind, socket, tlog })
+        Ok(Wire {
+            kind,
+            socket,
+            sender,
+            tlog,
+            sent: 0,
+            dropped: 0,
+        })
     };
     let (tlog_gcs, tlog_api) = if args.no_tlog {
         (Tlog(None), Tlog(None))
@@ -359,7 +382,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
     let mut station = Station::new(vehicle, &config);
     // First heartbeat (and every stream) at once.
     transmit(&mut wires, station.tick());
-    let first_ms = started.elapsed().as_secs_f64() * 1e3;
+    let first_frames_ms = started.elapsed().as_secs_f64() * 1e3;
     for w in &wires {
         let local = w
             .socket
@@ -376,7 +399,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
     }
     let vehicle = station.vehicle();
     tracing::info!(
-        "vehicle: landed and disarmed at {:.6}, {:.6}, {:.1} m AMSL; controller {}; speed x{}; first heartbeat {:.1} ms after start",
+        "vehicle: landed and disarmed at {:.6}, {:.6}, {:.1} m AMSL; controller {}; speed x{}; first heartbeat sent {:.1} ms after start",
         config.home.lat_deg,
         config.home.lon_deg,
         config.home.alt_amsl_m,
@@ -384,7 +407,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
             .map(|k| k.name())
             .unwrap_or("?"),
         args.speed,
-        first_ms
+        first_frames_ms
     );
 
     let tick_wall = Duration::from_secs_f64(vehicle.dt_s() / args.speed);
@@ -475,11 +498,12 @@ async fn run_async(args: RunArgs) -> Result<()> {
         w.tlog.finish(w.name())?;
         let s = station.link(w.kind).stats();
         tracing::info!(
-            "{} link: {} datagrams / {} frames in, {} frames out",
+            "{} link: {} datagrams / {} frames in, {} frames out, {} dropped (socket full or unreachable)",
             w.name(),
             s.rx_datagrams,
             s.rx_frames,
-            s.tx_frames
+            w.sent,
+            w.dropped
         );
     }
     tracing::info!(
