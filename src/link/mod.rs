@@ -125,8 +125,8 @@ fn mission_updates(
         .set_execution(seq, mission::mission_state_to_wire(state), mode, out);
 }
 
-/// Frames to send (each its own datagram), inbound frames to log, and parameter changes other
-/// links should echo. Allocated once and reused.
+/// Frames to send (each its own datagram), inbound frames to log, and what other links should
+/// repeat (parameter changes, STATUSTEXTs). Allocated once and reused.
 #[derive(Debug, Default)]
 pub struct Outbox {
     tx: Vec<u8>,
@@ -135,6 +135,9 @@ pub struct Outbox {
     rx_frames: Vec<(usize, usize)>,
     /// Parameters changed by a PARAM_SET on this link.
     pub params_changed: Vec<Param>,
+    /// Texts of the STATUSTEXTs this link sent that every other link should send too.
+    shared_text: Vec<u8>,
+    shared_texts: Vec<(Severity, usize, usize)>,
 }
 
 impl Outbox {
@@ -146,6 +149,8 @@ impl Outbox {
             rx: Vec::with_capacity(4 * 1024),
             rx_frames: Vec::with_capacity(32),
             params_changed: Vec::with_capacity(8),
+            shared_text: Vec::with_capacity(1024),
+            shared_texts: Vec::with_capacity(8),
         }
     }
 
@@ -156,6 +161,8 @@ impl Outbox {
         self.rx.clear();
         self.rx_frames.clear();
         self.params_changed.clear();
+        self.shared_text.clear();
+        self.shared_texts.clear();
     }
 
     /// The frames to send, in order.
@@ -166,6 +173,23 @@ impl Outbox {
     /// The CRC-valid frames received, in order (for the tlog).
     pub fn rx_frames(&self) -> impl Iterator<Item = &[u8]> {
         self.rx_frames.iter().map(|&(s, l)| &self.rx[s..s + l])
+    }
+
+    /// The STATUSTEXTs (severity, text) this link sent that every other link should send too:
+    /// PX4 sends its texts on every link, so a GCS watching learns why another client's command
+    /// was refused.
+    pub fn shared_texts(&self) -> impl Iterator<Item = (Severity, &str)> {
+        self.shared_texts.iter().map(|&(severity, s, l)| {
+            // Pushed whole from a &str, so always valid UTF-8.
+            let text = std::str::from_utf8(&self.shared_text[s..s + l]).unwrap_or("");
+            (severity, text)
+        })
+    }
+
+    fn push_shared_text(&mut self, severity: Severity, text: &str) {
+        let s = self.shared_text.len();
+        self.shared_text.extend_from_slice(text.as_bytes());
+        self.shared_texts.push((severity, s, text.len()));
     }
 
     fn push_rx(&mut self, frame: &[u8]) {
@@ -341,6 +365,14 @@ impl Link {
         }
     }
 
+    /// Send a STATUSTEXT here and ask every other link to send it too ([`Outbox::shared_texts`]):
+    /// the texts a link sends in answer to a client (why a command or parameter write was refused)
+    /// go to every link, as PX4's do.
+    fn send_statustext_everywhere(&mut self, severity: Severity, text: &str, out: &mut Outbox) {
+        self.send_statustext(severity, text, out);
+        out.push_shared_text(severity, text);
+    }
+
     /// Send a HEARTBEAT now (mode or arm state changed).
     pub fn send_heartbeat(&mut self, st: &VehicleStatus, out: &mut Outbox) {
         self.send(&telemetry::heartbeat(st), out);
@@ -487,7 +519,7 @@ impl Link {
         match m {
             MavMessage::SET_MODE(d) if d.target_system == self.system_id => {
                 if d.base_mode.bits() & 1 == 0 {
-                    self.send_statustext(
+                    self.send_statustext_everywhere(
                         Severity::Warning,
                         "SET_MODE without custom mode ignored",
                         out,
@@ -499,7 +531,7 @@ impl Link {
                 let o = api.command(VehicleCommand::SetMode { main, sub });
                 if o.result != CommandResult::Accepted {
                     let why = o.reason.unwrap_or("Mode change refused");
-                    self.send_statustext(Severity::Warning, why, out);
+                    self.send_statustext_everywhere(Severity::Warning, why, out);
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(d)
@@ -522,7 +554,11 @@ impl Link {
             MavMessage::PARAM_SET(d) if self.for_us(d.target_system, d.target_component) => {
                 let name = d.param_id.to_str().unwrap_or("");
                 let Some(p) = Param::from_name(name) else {
-                    self.send_statustext(Severity::Warning, "PARAM_SET: unknown parameter", out);
+                    self.send_statustext_everywhere(
+                        Severity::Warning,
+                        "PARAM_SET: unknown parameter",
+                        out,
+                    );
                     return;
                 };
                 // The declared type says how to read the float (PX4 bytewise); the value is
@@ -547,7 +583,7 @@ impl Link {
                                 def.name
                             ),
                         };
-                        self.send_statustext(Severity::Warning, &text, out);
+                        self.send_statustext_everywhere(Severity::Warning, &text, out);
                     }
                 }
                 self.send_param(p, api.params(), out);
@@ -654,7 +690,7 @@ impl Link {
                 });
                 self.send_ack(c.command, outcome.result, sender, out);
                 if let Some(why) = outcome.reason {
-                    self.send_statustext(
+                    self.send_statustext_everywhere(
                         if outcome.result == CommandResult::Accepted {
                             Severity::Info
                         } else {
@@ -694,7 +730,7 @@ impl Link {
                 };
                 self.send_ack(c.command, result, sender, out);
                 if let Some(why) = r.err().and_then(|e| e.reason()) {
-                    self.send_statustext(Severity::Warning, why, out);
+                    self.send_statustext_everywhere(Severity::Warning, why, out);
                 }
             }
             CommandKind::SetMissionCurrent(p1, p2) => {
@@ -714,7 +750,7 @@ impl Link {
             }
             CommandKind::Denied(why) => {
                 self.send_ack(c.command, CommandResult::Denied, sender, out);
-                self.send_statustext(Severity::Warning, why, out);
+                self.send_statustext_everywhere(Severity::Warning, why, out);
             }
             CommandKind::Unsupported => {
                 self.send_ack(c.command, CommandResult::Unsupported, sender, out)

@@ -199,7 +199,7 @@ impl Station {
     }
 
     /// What a datagram on link `from` changed that the other link must hear too: parameter
-    /// values (PX4 broadcasts PARAM_VALUE).
+    /// values (PX4 broadcasts PARAM_VALUE) and the STATUSTEXTs the link answered with.
     fn echo_to_other_link(&mut self, from: usize) {
         let [gcs_out, api_out] = &mut self.output.links;
         let [gcs, api] = &mut self.links;
@@ -210,6 +210,9 @@ impl Station {
         };
         for &p in &src.frames.params_changed {
             dst_link.send_param(p, self.vehicle.params(), &mut dst.frames);
+        }
+        for (severity, text) in src.frames.shared_texts() {
+            dst_link.send_statustext(severity, text, &mut dst.frames);
         }
     }
 
@@ -463,6 +466,34 @@ mod tests {
                 .iter()
                 .all(|n| *n != "COMMAND_ACK")
         );
+    }
+
+    /// PX4 sends every STATUSTEXT on every link: a ground station watching learns why an API
+    /// client's command was refused.
+    #[test]
+    fn a_refused_command_s_reason_reaches_both_links() {
+        let mut st = station();
+        st.tick();
+        // Offboard without a setpoint stream: DENIED, with the reason.
+        let offboard = command(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let out = st.on_datagram(
+            LinkKind::Api,
+            &datagram(&offboard),
+            SocketAddr::from(CLIENT),
+        );
+        let api = texts(out.link(LinkKind::Api));
+        assert_eq!(api.len(), 1, "{api:?}");
+        assert_eq!(texts(out.link(LinkKind::Gcs)), api);
+        let ack = sent(out.link(LinkKind::Api))
+            .into_iter()
+            .find_map(|(_, m)| match m {
+                MavMessage::COMMAND_ACK(a) => Some(a.result),
+                _ => None,
+            });
+        assert_eq!(ack, Some(MavResult::MAV_RESULT_DENIED));
     }
 
     #[test]

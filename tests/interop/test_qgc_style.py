@@ -99,8 +99,10 @@ def test_one_tlog_per_link_and_mavlogdump_counts_no_lost_frame(tmp_path):
         gcs.param_get("CTL_TYPE")
         api.param_set("MIS_TAKEOFF_ALT", 4.0, mavlink.MAV_PARAM_TYPE_REAL32)
         gcs.recv("PARAM_VALUE", 5, lambda m: m.param_id == "MIS_TAKEOFF_ALT", "the echo on the GCS link")
+        # A refused command: its reason goes to both links.
         ack = api.command_long(mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
         assert ack.result == mavlink.MAV_RESULT_DENIED
+        gcs.recv("STATUSTEXT", 5, what="the refusal's STATUSTEXT on the GCS link")
         gcs.recv("GLOBAL_POSITION_INT", 5)
     finally:
         gcs.close()
