@@ -32,7 +32,8 @@ const EARLY: Duration = Duration::from_micros(500);
 /// `chadc-sitl run`: the live vehicle.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
-    /// PX4-style instance: adds to every local port, the API remote port and the system id.
+    /// PX4-style instance I: system id 1+I, local ports 18570+I (GCS) and 14580+I (API), API
+    /// remote port 14540+I up to 14549 (PX4's rule: every instance from 9 on sends to 14549).
     #[arg(long, default_value_t = 0)]
     pub instance: u8,
     /// Run this many times faster than real time (streams and timeouts are on vehicle time).
@@ -74,7 +75,8 @@ pub struct RunArgs {
     /// API link local address (default 127.0.0.1:14580+instance).
     #[arg(long)]
     pub api_local: Option<SocketAddr>,
-    /// API link remote address until a peer speaks (default 127.0.0.1:14540+instance).
+    /// API link remote address until a peer speaks (default 127.0.0.1:14540+instance, at most
+    /// 14549: instances 9 and above all send to 14549, as PX4's do).
     #[arg(long)]
     pub api_remote: Option<SocketAddr>,
     /// Home latitude (deg) [default: the --mission plan's planned home, else 47.397742].
@@ -539,6 +541,36 @@ fn log_stats(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    #[test]
+    fn the_api_remote_port_follows_px4_s_rule_and_help_says_so() {
+        for (instance, port) in [
+            (0, 14540),
+            (1, 14541),
+            (8, 14548),
+            (9, 14549),
+            (10, 14549),
+            (42, 14549),
+        ] {
+            let args = RunArgs {
+                instance,
+                ..RunArgs::default()
+            };
+            let c = args.vehicle_config(None).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(c.api_remote.port(), port, "instance {instance}");
+            assert_eq!(c.api_local.port(), 14580 + u16::from(instance));
+        }
+        let help = <Cli as clap::CommandFactory>::command()
+            .render_long_help()
+            .to_string();
+        assert!(help.contains("14549"), "{help}");
+    }
 
     #[test]
     fn each_link_has_its_own_tlog_the_api_one_named_after_the_gcs_one() {
