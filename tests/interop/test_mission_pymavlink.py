@@ -74,8 +74,17 @@ def upload(c: MavClient, items: list[dict], mission_type: int = MISSION, timeout
 
 def download(c: MavClient, mission_type: int = MISSION, legacy=()) -> list[dict]:
     """Download by hand: items by MISSION_REQUEST_INT, or by the legacy MISSION_REQUEST for seqs in `legacy`."""
-    c.mav.mission_request_list_send(1, 1, mission_type)
-    count = c.recv("MISSION_COUNT", 5, lambda m: m.mission_type == mission_type).count
+    # Asked again if the answer does not come, as ground stations do: a client that has not read
+    # its socket for a while (a subprocess ran) has a full receive buffer, and the kernel drops the
+    # MISSION_COUNT that arrives before the backlog is drained.
+    for attempt in range(3):
+        c.mav.mission_request_list_send(1, 1, mission_type)
+        try:
+            count = c.recv("MISSION_COUNT", 2, lambda m: m.mission_type == mission_type).count
+            break
+        except AssertionError:
+            if attempt == 2:
+                raise
     items = []
     for seq in range(count):
         for attempt in range(5):
