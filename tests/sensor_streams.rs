@@ -2,10 +2,11 @@
 //! (plant, autopilot, sensor model) behind a real [`Link`], commands sent as a client sends them,
 //! every reply decoded and checked against the vehicle's state.
 
-use chadc_sitl::autopilot::{Param, VehicleCommand, VehicleConfig};
+use chadc_sitl::autopilot::{Param, VehicleCommand};
 use chadc_sitl::frames;
 use chadc_sitl::link::codec::{self, Body};
 use chadc_sitl::link::{Link, LinkKind, Outbox, VehicleApi};
+use chadc_sitl::runner::VehicleConfig;
 use chadc_sitl::runner::vehicle::Vehicle;
 use chadc_sitl::sensors::atmosphere;
 use mavlink::dialects::common::*;

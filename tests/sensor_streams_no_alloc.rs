@@ -1,8 +1,9 @@
 //! The sensor model and every sensor, ground-truth, setpoint and output stream, all switched on
 //! at the tick rate on both links, allocate nothing in steady flight.
 
-use chadc_sitl::autopilot::{Param, VehicleCommand, VehicleConfig};
+use chadc_sitl::autopilot::{Param, VehicleCommand};
 use chadc_sitl::link::{Link, LinkKind, Outbox, VehicleApi};
+use chadc_sitl::runner::VehicleConfig;
 use chadc_sitl::runner::vehicle::Vehicle;
 use mavlink::MavHeader;
 use mavlink::dialects::common::*;

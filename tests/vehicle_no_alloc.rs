@@ -2,8 +2,9 @@
 //! tick, the mission broadcast, heartbeats and texts, and both links' telemetry polls, every
 //! stream, research telemetry included) into the station's reused output.
 
-use chadc_sitl::autopilot::{Param, VehicleCommand, VehicleConfig};
+use chadc_sitl::autopilot::{Param, VehicleCommand};
 use chadc_sitl::link::{LinkKind, VehicleApi};
+use chadc_sitl::runner::VehicleConfig;
 use chadc_sitl::runner::station::Station;
 use chadc_sitl::runner::vehicle::Vehicle;
 

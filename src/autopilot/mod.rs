@@ -13,7 +13,6 @@
 
 pub mod command;
 pub mod commander;
-pub mod config;
 pub mod events;
 pub mod gain_table;
 pub mod land_detector;
@@ -25,7 +24,6 @@ pub mod params;
 
 pub use command::{CommandOutcome, CommandResult, VehicleCommand};
 pub use commander::{Autopilot, DriveRequest, VehicleView};
-pub use config::VehicleConfig;
 pub use events::{AutopilotEvent, EventQueue, Severity};
 pub use mode::{FlightMode, LandedState};
 pub use mode_state::ModeState;

@@ -14,9 +14,10 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result};
 use tokio::net::UdpSocket;
 
+use super::config::VehicleConfig;
 use super::station::{LinkOutput, Output, Station, link_name};
 use super::vehicle::Vehicle;
-use crate::autopilot::{Param, VehicleConfig};
+use crate::autopilot::Param;
 use crate::config::Scenario;
 use crate::frames::Geodetic;
 use crate::link::tlog::TlogWriter;

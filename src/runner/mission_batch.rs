@@ -7,8 +7,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::config::VehicleConfig;
 use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
-use crate::autopilot::{CommandResult, FlightMode, LandedState, VehicleCommand, VehicleConfig};
+use crate::autopilot::{CommandResult, FlightMode, LandedState, VehicleCommand};
 use crate::config::{ConfigError, Scenario};
 use crate::link::VehicleApi;
 use crate::report::Recording;

@@ -2,9 +2,11 @@
 //! and its links, sans-IO), [`live`] (its sockets, pacing and tlog), [`vehicle`] (the simulation
 //! and autopilot stepped together).
 pub mod batch;
+pub mod config;
 pub mod live;
 pub mod mission_batch;
 pub mod station;
 pub mod vehicle;
 
+pub use config::VehicleConfig;
 pub use live::{RunArgs, run};

@@ -15,8 +15,8 @@
 
 use std::net::SocketAddr;
 
+use super::config::VehicleConfig;
 use super::vehicle::Vehicle;
-use crate::autopilot::VehicleConfig;
 use crate::link::{Link, LinkKind, MissionBroadcast, Outbox};
 
 /// Both links, in [`Output`] order.

@@ -8,12 +8,13 @@
 
 use nalgebra::Vector3;
 
+use super::config::VehicleConfig;
 use crate::autopilot::gain_table;
 use crate::autopilot::mission_exec::MissionRunState;
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
     Autopilot, AutopilotEvent, CommandOutcome, DriveRequest, EventQueue, Param, ParamTable,
-    ParamValue, VehicleCommand, VehicleConfig, VehicleView,
+    ParamValue, VehicleCommand, VehicleView,
 };
 use crate::config::{ConfigError, InitialState, ReferenceConfig, Scenario, WindConfig};
 use crate::control::ControllerKind;

@@ -1,4 +1,4 @@
-//! The live vehicle's own configuration (`[vehicle]`): identity, home, links' addresses.
+//! The live vehicle's own configuration: identity, home, the links' addresses.
 //!
 //! Plain data with defaults that match PX4 SITL; the runner fills it from the command line.
 //! Never touches the simulation's physical parameters (those live in the scenario).
