@@ -111,7 +111,7 @@ pub struct RunConfig {
     pub dt_s: f64,
     /// Seed of every random source.
     pub seed: u64,
-    /// The steady-state metric is taken from this time on (s; DESIGN.md 2.12).
+    /// The steady-state metric is taken from this time on (s; docs/design.md 2.12).
     pub steady_state_from_s: f64,
 }
 

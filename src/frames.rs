@@ -3,7 +3,7 @@
 //! The paper's inertial frame is treated as **NWU** (x north, y west, z up) with a **FLU** body
 //! frame (x forward, y left, z up). MAVLink uses **NED** / **FRD**. The two differ by a rotation of
 //! pi about x, so `n = x, e = -y, d = -z`; `roll = phi, pitch = -theta, yaw = -psi`;
-//! `p_frd = p, q_frd = -q, r_frd = -r` (DESIGN.md section 1). The map is its own inverse.
+//! `p_frd = p, q_frd = -q, r_frd = -r` (docs/design.md 1). The map is its own inverse.
 //!
 //! Geodetic <-> local uses a flat-earth (equirectangular) projection about the home position,
 //! which is accurate to millimetres over the few kilometres a SITL flight covers.

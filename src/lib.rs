@@ -1,14 +1,39 @@
 //! # chadc-sitl
 //!
 //! A MAVLink-speaking software-in-the-loop quadrotor flown by the composite hierarchical
-//! anti-disturbance controller (CHADC) of the paper in `shared/paper/chadc-quadrotor-2017.md`.
+//! anti-disturbance controller (CHADC) of *Composite Hierarchical Anti-Disturbance Control of a
+//! Quadrotor UAV in the Presence of Matched and Mismatched Disturbances* (J. Intell. Robot.
+//! Syst., 2017). Design decisions: `docs/design.md`; module map: `docs/ARCHITECTURE.md`.
 //!
 //! # Layout
 //!
-//! - [`frames`]: the one conversion point between the paper's NWU/FLU frames and MAVLink's NED/FRD.
-//! - [`plant`]: the paper's nonlinear model (Eq. 1-12), the rotor model and RK4.
-//! - [`control`]: the observer (Eq. 30-37), CHADC (Eq. 38-53), the baselines, the [`control::Controller`] trait.
-//! - [`sensors`]: what the IMU, magnetometer, barometer and GPS read, from the true state (telemetry only).
+//! One line per module; `docs/ARCHITECTURE.md` says what each owns and must never import.
+//!
+//! The pure simulation core (no sockets, no tokio, no wall clock, no MAVLink; a test checks):
+//! - [`time`]: simulation time, an integer count of microseconds.
+//! - [`frames`]: the one conversion point between the paper's NWU/FLU frames and MAVLink's
+//!   NED/FRD, and geodetic <-> local about home.
+//! - [`plant`]: the paper's nonlinear model (Eq. 1-12), the rotor model (mixer, effectiveness,
+//!   limits, lag), ground contact and RK4.
+//! - [`disturbance`]: gusts (Eq. 19), von Karman turbulence (Eq. 20-22), drag (Eq. 23-25), the
+//!   rotor-failure schedule.
+//! - [`control`]: the observer (Eq. 30-37), CHADC (Eq. 38-53), the SMC and DOFL baselines, the
+//!   attitude sliding-mode law, the list of laws with [`control::build`], the
+//!   [`control::Controller`] trait and the reference trajectory generator.
+//! - [`sensors`]: what the IMU, magnetometer, barometer and GPS read, from the true state.
+//! - [`sim`]: one tick, top to bottom: controller -> rotors -> wind -> plant.
+//! - [`autopilot`]: PX4-style commands, modes, arming, landing detection, mission execution,
+//!   offboard, failure injection and the parameter table; time passed in.
+//!
+//! Around it:
+//! - [`config`]: the typed scenario file (TOML) every run is configured from.
+//! - [`plan`]: mission items and the QGC `.plan` / `.waypoints` loaders.
+//! - [`link`]: MAVLink, sans-IO (the only module that imports `mavlink`): framing, commands,
+//!   parameters, the mission protocol, telemetry streams, the tlog format.
+//! - [`runner`]: the live vehicle (the sans-IO [`runner::station`] and its sockets and pacing in
+//!   [`runner::live`]) and headless batch runs.
+//! - [`report`]: CSV, summary JSON, figures.
+//! - [`paper`], [`bench`]: the `paper` and `bench` commands.
 //!
 //! # Frames and units
 //!

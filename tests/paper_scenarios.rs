@@ -29,7 +29,7 @@ fn run(s: &Scenario, k: ControllerKind, hz: f64) -> batch::BatchResult {
     .expect("runs")
 }
 
-/// Issue 2's acceptance: an independent implementation of exactly DESIGN.md's conventions gives
+/// Issue 2's acceptance: an independent implementation of exactly docs/design.md's conventions gives
 /// CHADC-sat 0.147 m, CHADC-sign 0.148 m, SMC 1.913 m on scenario 1 without turbulence. The
 /// tolerance is 3 %: both implementations discretise the controller's internal integrators
 /// (observer, dynamic extension) at 1 ms, and may differ in how, which moves the third digit.

@@ -41,7 +41,7 @@ PARAM_INT32 = mavlink.MAV_PARAM_TYPE_INT32  # 6
 PARAM_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32  # 9
 PARAM_TYPE_NAMES = {PARAM_INT32: "INT32", PARAM_REAL32: "REAL32"}
 
-# PX4 custom_mode = main << 16 | sub << 24 (MAVLINK-NOTES.md section 3).
+# PX4 custom_mode = main << 16 | sub << 24 (docs/mavlink.md 3).
 PX4_MODES = {
     "POSCTL": (3, 0),
     "HOLD": (4, 3),

@@ -1,4 +1,4 @@
-//! PX4 flight modes and their `custom_mode` encoding (MAVLINK-NOTES.md section 3).
+//! PX4 flight modes and their `custom_mode` encoding (docs/mavlink.md 3).
 //!
 //! Owns the mapping between our [`FlightMode`] and PX4's `(main_mode, sub_mode)` pair packed as
 //! `custom_mode = main << 16 | sub << 24`. Never touches the wire or the vehicle state.

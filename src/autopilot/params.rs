@@ -124,7 +124,7 @@ param_table! {
     CtlLd3 => "CTL_LD3", Real, 10.0, 0.01, 1000.0, "1/s", false, "Observer gain l_d3 (moments d_p, d_q)";
     CtlLd4 => "CTL_LD4", Real, 1.0, 0.01, 1000.0, "1/s", false, "Observer gain l_d4 (d_psi)";
     CtlLd5 => "CTL_LD5", Real, 10.0, 0.01, 1000.0, "1/s", false, "Observer gain l_d5 (moment d_r)";
-    DoflCH => "DOFL_C_H", Real, 2.0, 0.0, 1000.0, "1/s", false, "DOFL heading surface slope c_h (DESIGN.md 2.7; DOFL has no switching term, so no k_hs / k_ps)";
+    DoflCH => "DOFL_C_H", Real, 2.0, 0.0, 1000.0, "1/s", false, "DOFL heading surface slope c_h (docs/design.md 2.7; DOFL has no switching term, so no k_hs / k_ps)";
     DoflKH => "DOFL_K_H", Real, 2.0, 0.0, 1000.0, "1/s", false, "DOFL heading reaching gain k_h";
     DoflC1 => "DOFL_C1", Real, 8.0, 0.0, 1000.0, "", false, "DOFL position surface coefficient c1";
     DoflC2 => "DOFL_C2", Real, 12.0, 0.0, 1000.0, "", false, "DOFL position surface coefficient c2";

@@ -1,6 +1,6 @@
 //! CHADC: the heading law (Eq. 38-43) and the position law (Eq. 47-53) on the paper's dynamic
 //! extension (Eq. 13-14), with the observer's estimates; and, as configurations of the same
-//! law, the SMC and DOFL baselines (DESIGN.md 2.6-2.7).
+//! law, the SMC and DOFL baselines (docs/design.md 2.6-2.7).
 //!
 //! The controller owns the dynamic extension: it integrates `U1'' ` (the first element of `u1`)
 //! into `U1, U1'` and commands `U = [U1, U2, U3, U4]`.
@@ -39,7 +39,7 @@ pub struct Gains {
 }
 
 impl Gains {
-    /// The paper's CHADC gains (section 4; DESIGN.md 2.5).
+    /// The paper's CHADC gains (section 4; docs/design.md 2.5).
     pub fn paper_chadc() -> Self {
         Gains {
             c_h: 40.0,
@@ -54,7 +54,7 @@ impl Gains {
         }
     }
 
-    /// DOFL: all closed-loop poles at -2, no switching term, observer poles at -1 (DESIGN.md 2.7).
+    /// DOFL: all closed-loop poles at -2, no switching term, observer poles at -1 (docs/design.md 2.7).
     pub fn paper_dofl() -> Self {
         Gains {
             c_h: 2.0,

@@ -90,7 +90,7 @@ pub enum ControlError {
 /// `U1, U1'` and the observer's `z`).
 pub trait Controller {
     /// (Re)engage from `state` with the thrust currently produced `u1_n` and its rate
-    /// `u1_dot_nps`: the observer restarts with `d_hat = 0` (DESIGN.md 2.3).
+    /// `u1_dot_nps`: the observer restarts with `d_hat = 0` (docs/design.md 2.3).
     fn reset(&mut self, state: &PlantState, u1_n: f64, u1_dot_nps: f64);
 
     /// One control tick of length `dt_s`: read the measured state and the reference, return the

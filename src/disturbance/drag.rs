@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::plant::EulerTrig;
 
-/// Drag parameters (paper section 4; DESIGN.md 2.10).
+/// Drag parameters (paper section 4; docs/design.md 2.10).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DragConfig {

@@ -1,4 +1,4 @@
-//! Von Karman turbulence, Eq. 20-22, as DESIGN.md 2.9 makes it precise.
+//! Von Karman turbulence, Eq. 20-22, as docs/design.md 2.9 makes it precise.
 //!
 //! Each filter `G(s) = K H(tau s)` with `tau = L / V` is realised in controllable canonical form
 //! in *normalised* time `t' = t / tau` (`dx/dt = (A x + B w) / tau`, `y = C x`), so the
@@ -39,7 +39,7 @@ impl SpeedReference {
 pub struct TurbulenceConfig {
     /// Whether turbulence is added to the mean wind.
     pub enabled: bool,
-    /// `W20`, wind speed at 6 m (m/s); DESIGN.md 2.9 uses the standard 15 m/s.
+    /// `W20`, wind speed at 6 m (m/s); docs/design.md 2.9 uses the standard 15 m/s.
     pub w20_mps: f64,
     /// What `V` is.
     pub speed_reference: SpeedReference,

@@ -53,7 +53,7 @@ pub mod id {
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
 }
 
-/// Capabilities advertised in AUTOPILOT_VERSION (MAVLINK-NOTES.md 1): MISSION_INT, COMMAND_INT,
+/// Capabilities advertised in AUTOPILOT_VERSION (docs/mavlink.md 1): MISSION_INT, COMMAND_INT,
 /// PARAM_ENCODE_BYTEWISE, SET_POSITION_TARGET_LOCAL_NED, MAVLINK2, MISSION_FENCE and
 /// MISSION_RALLY (the mission protocol stores and returns fence and rally lists, so QGC's
 /// initial connect transfers them). Not SET_ATTITUDE_TARGET (not implemented), no FTP.
@@ -254,7 +254,7 @@ fn hz(rate: f64) -> Option<u64> {
 }
 
 impl Scheduler {
-    /// PX4 SITL's default rates for `kind` (MAVLINK-NOTES.md 2); research streams at 5-10 Hz.
+    /// PX4 SITL's default rates for `kind` (docs/mavlink.md 2); research streams at 5-10 Hz.
     pub fn new(kind: LinkKind) -> Self {
         let table: &[(u32, f64, f64)] = &[
             // (id, GCS Hz, API Hz)

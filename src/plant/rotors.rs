@@ -1,6 +1,6 @@
 //! The rotor model: mixer, per-rotor effectiveness, optional speed limits and first-order lag.
 //!
-//! Plus layout (DESIGN.md 1): rotor 1 front (+x), 2 right, 3 rear, 4 left. With `s_i = w_i^2`:
+//! Plus layout (docs/design.md 1): rotor 1 front (+x), 2 right, 3 rear, 4 left. With `s_i = w_i^2`:
 //! `U1 = b (s1+s2+s3+s4)`, `U2 = b l (s4 - s2)`, `U3 = b l (s3 - s1)`, `U4 = d (s2 + s4 - s1 - s3)`,
 //! i.e. `U = M s`. A rotor with effectiveness `lambda_i` produces `lambda_i b s_i`, so with limits
 //! and lag off the actual input is `U_bar = M diag(lambda) M^-1 U` (Eq. 26; Eq. 27 for rotor 1).
@@ -51,7 +51,7 @@ impl RotorConfig {
     }
 }
 
-/// The mixer matrix `M` with `U = M s` (DESIGN.md 1).
+/// The mixer matrix `M` with `U = M s` (docs/design.md 1).
 pub fn mixer(p: &PlantParams) -> Matrix4<f64> {
     let (b, l, d) = (p.thrust_coeff_ns2, p.arm_length_m, p.drag_coeff_nms2);
     Matrix4::new(
@@ -260,7 +260,7 @@ mod tests {
         }
     }
 
-    /// DESIGN.md 1: rotor 4 (left) rolls positive, rotor 2 (right) negative; rotor 3 (rear)
+    /// docs/design.md 1: rotor 4 (left) rolls positive, rotor 2 (right) negative; rotor 3 (rear)
     /// pitches positive, rotor 1 (front) negative; rotors 2, 4 yaw positive, 1, 3 negative.
     #[test]
     fn each_rotor_moves_u2_to_u4_with_the_documented_sign() {

@@ -1,5 +1,5 @@
 //! Headless batch runs: a scenario flown as fast as the machine allows, recorded at a chosen
-//! rate, with the paper's steady-state metric (DESIGN.md 2.12).
+//! rate, with the paper's steady-state metric (docs/design.md 2.12).
 
 use std::time::Instant;
 
