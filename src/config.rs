@@ -1,8 +1,13 @@
 //! Typed, validated configuration: a scenario file (TOML) holds everything a run needs. Every
 //! section and field has a default (the paper's values for the plant and controller, calm air
-//! for the disturbances), unknown fields are errors, and every error names the file and field.
+//! for the disturbances), unknown fields are errors, and every error names the file, the table,
+//! the line and the field. [`overrides`] sets fields from the command line (`--set`) and sweeps.
+
+pub mod overrides;
 
 use std::path::{Path, PathBuf};
+
+pub use overrides::{KeyPath, Override};
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -80,13 +85,44 @@ impl Default for ReferenceConfig {
 }
 
 /// Mean wind: an initial level and gusts (Eq. 19).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WindConfig {
     /// Mean wind from t = 0 (m/s, NWU).
     pub mean_mps: [f64; 3],
     /// Gusts, in time order per axis.
     pub gust: Vec<GustConfig>,
+    /// Multiplies the mean wind and every gust level (a sweep axis for wind strength; the
+    /// turbulence has its own, `turbulence.w20_mps`).
+    pub scale: f64,
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        WindConfig {
+            mean_mps: [0.0; 3],
+            gust: Vec::new(),
+            scale: 1.0,
+        }
+    }
+}
+
+impl WindConfig {
+    /// The initial mean wind (m/s, NWU) and the gusts with `scale` applied.
+    pub fn scaled(&self) -> (Vector3<f64>, Vec<GustConfig>) {
+        let k = self.scale;
+        let gusts = self
+            .gust
+            .iter()
+            .map(|g| GustConfig {
+                x_mps: g.x_mps.map(|v| v * k),
+                y_mps: g.y_mps.map(|v| v * k),
+                z_mps: g.z_mps.map(|v| v * k),
+                ..*g
+            })
+            .collect();
+        (Vector3::from(self.mean_mps) * k, gusts)
+    }
 }
 
 /// A flight plan flown headless: the vehicle starts landed and disarmed at the plan's home, takes
@@ -153,15 +189,36 @@ pub struct Scenario {
 impl Scenario {
     /// Read, parse and validate a scenario file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::load_with(path, &[])
+    }
+
+    /// Read and parse a scenario file, apply `sets` in order, then validate.
+    pub fn load_with(path: &Path, sets: &[Override]) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
             path: path.to_path_buf(),
             cause,
         })?;
-        Self::parse(&text, path)
+        Self::parse_with(&text, path, sets)
     }
 
     /// Parse and validate scenario text; `path` is used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        Self::parse_with(text, path, &[])
+    }
+
+    /// Parse scenario text, apply `sets` in order, then validate; `path` is used in messages.
+    /// A file that sets nothing (empty, or only comments) is an error: it is almost always the
+    /// wrong file, and would otherwise run the defaults under a name nobody chose.
+    pub fn parse_with(text: &str, path: &Path, sets: &[Override]) -> Result<Self, ConfigError> {
+        if toml::from_str::<toml::Table>(text).is_ok_and(|t| t.is_empty()) {
+            return Err(ConfigError::Invalid {
+                path: path.to_path_buf(),
+                message: "the file sets nothing (it is empty or only comments); a scenario \
+                          file sets at least one table, e.g. [run] with name = \"hover\" for the \
+                          defaults (the paper's plant in calm air)"
+                    .into(),
+            });
+        }
         let mut s: Scenario = toml::from_str(text).map_err(|e| {
             let message = e.to_string().trim_end().to_string();
             // Name the table the bad key sits in: toml reports the key, not its section.
@@ -176,11 +233,129 @@ impl Scenario {
             }
         })?;
         s.source = Some(path.to_path_buf());
-        s.validate().map_err(|message| ConfigError::Invalid {
-            path: path.to_path_buf(),
-            message,
+        if !sets.is_empty() {
+            s = s.set_fields(sets)?;
+        }
+        s.validate()
+            .map_err(|message| s.located(Some(text), sets, message))?;
+        Ok(s)
+    }
+
+    /// This scenario with `sets` applied in order and validated. A validation error names the
+    /// override that caused it, or else the line of the scenario file (read again only then).
+    pub fn with_overrides(&self, sets: &[Override]) -> Result<Self, ConfigError> {
+        let s = self.set_fields(sets)?;
+        s.validate().map_err(|message| {
+            let text = s
+                .source
+                .as_ref()
+                .and_then(|p| std::fs::read_to_string(p).ok());
+            s.located(text.as_deref(), sets, message)
         })?;
         Ok(s)
+    }
+
+    /// Apply `sets` without validating: through the scenario's TOML form, so a key path names
+    /// exactly what a file would.
+    fn set_fields(&self, sets: &[Override]) -> Result<Self, ConfigError> {
+        let invalid = |message: String| ConfigError::Invalid {
+            path: self.source_path(),
+            message,
+        };
+        let mut table = self.to_table().map_err(invalid)?;
+        for o in sets {
+            overrides::set(&mut table, &o.key, o.value.clone())
+                .map_err(|e| invalid(format!("{}: {e}", o.origin)))?;
+        }
+        let mut s: Scenario = toml::Value::Table(table).try_into().map_err(|e| {
+            let message = e.to_string().trim_end().to_string();
+            // Blame the override whose key the message names, else list them all.
+            let named: Vec<&Override> = sets
+                .iter()
+                .filter(|o| {
+                    o.key
+                        .0
+                        .last()
+                        .is_some_and(|l| message.contains(&format!("`{}`", l.name)))
+                })
+                .collect();
+            let who = if named.len() == 1 {
+                named[0].origin.clone()
+            } else {
+                sets.iter()
+                    .map(|o| o.origin.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            invalid(format!("{who}: {message}"))
+        })?;
+        s.source = self.source.clone();
+        Ok(s)
+    }
+
+    /// The scenario as a TOML table (what a file holding exactly it would contain).
+    pub fn to_table(&self) -> Result<toml::Table, String> {
+        toml::Table::try_from(self).map_err(|e| format!("cannot write the scenario as TOML: {e}"))
+    }
+
+    /// The value of the field at `key`, as the scenario's TOML form has it.
+    pub fn value_at(&self, key: &KeyPath) -> Option<toml::Value> {
+        let t = self.to_table().ok()?;
+        overrides::get(&t, key).cloned()
+    }
+
+    /// The resolved scenario: every field written out, the mission plan's path made absolute
+    /// so the file can be run from anywhere, and the SHA-256 of exactly that text.
+    pub fn resolved(&self) -> Result<Resolved, ConfigError> {
+        let mut s = self.clone();
+        if let (Some(m), Some(p)) = (s.mission.as_mut(), self.mission_path()) {
+            m.file = std::path::absolute(&p).unwrap_or(p);
+        }
+        let text = toml::to_string(&s).map_err(|e| ConfigError::Invalid {
+            path: self.source_path(),
+            message: format!("cannot write the scenario as TOML: {e}"),
+        })?;
+        let sha256 = sha256_hex(text.as_bytes());
+        Ok(Resolved { text, sha256 })
+    }
+
+    fn source_path(&self) -> PathBuf {
+        self.source
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("<scenario>"))
+    }
+
+    /// A validation message placed: the table, and the line of the file the field is written on
+    /// or the override that set it.
+    fn located(&self, text: Option<&str>, sets: &[Override], message: String) -> ConfigError {
+        let path = self.source_path();
+        let Some(key) = KeyPath::leading(&message) else {
+            return ConfigError::Invalid { path, message };
+        };
+        let is_table = self.value_at(&key).is_some_and(|v| v.is_table());
+        let table = if is_table {
+            key.as_table()
+        } else {
+            key.parent_table()
+        };
+        let table = if table.is_empty() {
+            "at the top level".to_string()
+        } else {
+            format!("in [{table}]")
+        };
+        let by = sets
+            .iter()
+            .rev()
+            .find(|o| key.starts_with(&o.key) || o.key.starts_with(&key));
+        let place = match (by, text.and_then(|t| overrides::line_of(t, &key))) {
+            (Some(o), _) => format!("set by {}", o.origin),
+            (None, Some(line)) => format!("line {line}"),
+            (None, None) => "not written in the file (its default)".to_string(),
+        };
+        ConfigError::Invalid {
+            path,
+            message: format!("{table}, {place}: {message}"),
+        }
     }
 
     /// Check every value; the message names the field.
@@ -238,7 +413,17 @@ impl Scenario {
         {
             return Err("reference.pos_m and reference.yaw_rad must be finite".into());
         }
-        crate::disturbance::MeanWind::new(Vector3::from(self.wind.mean_mps), &self.wind.gust)?;
+        if !(self.wind.scale.is_finite() && self.wind.scale >= 0.0) {
+            return Err(format!(
+                "wind.scale must be a finite number >= 0, got {}",
+                self.wind.scale
+            ));
+        }
+        if self.wind.mean_mps.iter().any(|x| !x.is_finite()) {
+            return Err("wind.mean_mps must be finite".into());
+        }
+        let (mean, gusts) = self.wind.scaled();
+        crate::disturbance::MeanWind::new(mean, &gusts)?;
         crate::disturbance::FailureSchedule::new(&self.failure)?;
         if let Some(m) = &self.mission
             && m.file.as_os_str().is_empty()
@@ -269,6 +454,21 @@ impl Scenario {
     }
 }
 
+/// A scenario written out in full, and the SHA-256 of that text (hex), which is what
+/// `sha256sum` prints for the file holding it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    pub text: String,
+    pub sha256: String,
+}
+
+/// SHA-256 of `bytes`, lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(bytes);
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The table a TOML error at byte `offset` sits in: the `[table]` or `[[array]]` header in
 /// force there, or, when the offset is inside a header itself (a misspelt or repeated table
 /// name), the table that header's last name belongs to ("" for the top level).
@@ -296,8 +496,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn empty_file_is_the_paper_plant_in_calm_air() {
-        let s = Scenario::parse("", Path::new("x.toml")).unwrap();
+    fn an_empty_file_is_refused_and_one_table_gives_the_paper_plant_in_calm_air() {
+        for text in ["", "  \n", "# only a comment\n\n# and another\n"] {
+            let e = Scenario::parse(text, Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("x.toml: the file sets nothing"), "{e}");
+        }
+        let s = Scenario::parse("[run]\nname = \"calm\"\n", Path::new("x.toml")).unwrap();
         assert_eq!(s.plant, PlantParams::default());
         assert!(!s.turbulence.enabled && s.wind.gust.is_empty() && s.failure.is_empty());
         assert_eq!(s.controller.chadc.k_ps, 80.0);

@@ -59,6 +59,7 @@ pub mod report;
 pub mod runner;
 pub mod sensors;
 pub mod sim;
+pub mod sweep;
 #[cfg(test)]
 pub(crate) mod testutil;
 pub mod time;

@@ -1,16 +1,20 @@
-//! The `chadc-sitl` command line: a thin layer over the library.
+//! The `chadc-sitl` command line: a thin layer over the library (arguments in, progress and
+//! messages out; what each command does lives in `report::sim`, `paper`, `sweep`, `bench` and
+//! `runner`).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use chadc_sitl::config::Scenario;
+use chadc_sitl::config::{Override, Scenario};
 use chadc_sitl::control::ControllerKind;
-use chadc_sitl::report::{Summary, figures};
-use chadc_sitl::runner::batch::{self, BatchOptions};
+use chadc_sitl::report::recording::Decimation;
+use chadc_sitl::report::sim::{self, SimRequest};
+use chadc_sitl::sweep::{self, Shard, Spec, SweepOptions};
 
 #[derive(Parser)]
 #[command(
@@ -25,10 +29,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Fly one scenario headless, as fast as possible; write summary.json, timeseries.csv and plots.
+    /// Fly one scenario headless, as fast as possible; write summary.json, timeseries.csv, the
+    /// resolved scenario and plots.
     Sim(SimArgs),
-    /// Run every experiment of the paper's section 4 and write figures and report.md.
+    /// Run every experiment of the paper's section 4 and write figures, runs.csv and report.md.
     Paper(PaperArgs),
+    /// Run a sweep (scenarios x controllers x seeds x any field) on every core; or merge shards.
+    Sweep(SweepArgs),
     /// Benchmark: closed-loop steps/s and real-time factor for scenario 1, plant-only steps/s.
     Bench(BenchArgs),
     /// Fly the live vehicle over MAVLink (also the default with no subcommand).
@@ -45,12 +52,18 @@ struct SimArgs {
     /// Seed of every random source (default: the scenario's).
     #[arg(long)]
     seed: Option<u64>,
+    /// Set a scenario field, e.g. --set run.duration_s=20 (repeatable, applied in order).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = Override::parse_cli)]
+    sets: Vec<Override>,
     /// Output directory.
     #[arg(long, default_value = "out/sim")]
     out: PathBuf,
     /// Rows per simulated second in timeseries.csv.
     #[arg(long, default_value_t = 100.0)]
     rate: f64,
+    /// How the CSV thins the steps to --rate.
+    #[arg(long, value_enum, default_value_t = Decimation::Sample)]
+    decimate: Decimation,
     /// Do not draw the PNG plots.
     #[arg(long)]
     no_plots: bool,
@@ -64,6 +77,60 @@ struct PaperArgs {
     /// Turbulence seeds per controller in scenario 1.
     #[arg(long, default_value_t = 10)]
     seeds: u64,
+    /// Directory of the paper's scenario files (default: mission/paper if it is here, else the
+    /// copies compiled in).
+    #[arg(long)]
+    scenario_dir: Option<PathBuf>,
+    /// Set a field of every scenario, e.g. --set run.duration_s=50 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = Override::parse_cli)]
+    sets: Vec<Override>,
+    /// Threads (default: every core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+}
+
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// Sweep specification (TOML), e.g. mission/sweeps/paper-mc.toml.
+    #[arg(required = true)]
+    spec: Option<PathBuf>,
+    /// Output directory (a sweep stopped part-way resumes there).
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+    /// Threads (default: every core).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Run only slice K of N (every N-th run from run K-1), for a cluster's job array.
+    #[arg(long, value_name = "K/N", value_parser = Shard::parse)]
+    shard: Option<Shard>,
+    /// Set a field of every scenario, e.g. --set run.duration_s=50 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = Override::parse_cli)]
+    sets: Vec<Override>,
+    /// Keep each run's time series as Parquet (series/run-NNNNNN.parquet).
+    #[arg(long)]
+    keep_series: bool,
+    /// Rows per simulated second of the kept series.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Join finished shard directories into the outputs of one unsharded run.
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// Shard output directories.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output directory of the merged sweep.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -83,11 +150,11 @@ fn controller_arg() -> impl clap::builder::TypedValueParser<Value = ControllerKi
         .try_map(|s| s.parse::<ControllerKind>())
 }
 
-fn progress_bar(len: u64, msg: &str) -> indicatif::ProgressBar {
+fn progress_bar(len: u64, template: &str, msg: &str) -> indicatif::ProgressBar {
     if std::io::stderr().is_terminal() {
         let pb = indicatif::ProgressBar::new(len);
         pb.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {percent}% ({elapsed})")
+            indicatif::ProgressStyle::with_template(template)
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         pb.set_message(msg.to_string());
@@ -98,121 +165,31 @@ fn progress_bar(len: u64, msg: &str) -> indicatif::ProgressBar {
 }
 
 fn cmd_sim(a: SimArgs) -> Result<()> {
-    if !(a.rate.is_finite() && a.rate > 0.0) {
-        anyhow::bail!(
-            "--rate must be a positive number of rows per second, got {}",
-            a.rate
-        );
+    let scenario = Scenario::load_with(&a.scenario, &a.sets)?;
+    if let Some(note) = sim::rate_note(a.rate, scenario.run.dt_s) {
+        eprintln!("note: {note}");
     }
-    let scenario = Scenario::load(&a.scenario)?;
-    let every = batch::record_every(a.rate, scenario.run.dt_s);
-    let rate_hz = 1.0 / (every as f64 * scenario.run.dt_s);
-    if (rate_hz - a.rate).abs() > 1e-9 * a.rate {
-        eprintln!(
-            "note: --rate {} Hz is not a whole number of {} s steps: recording every {every} step(s), {rate_hz:.6} Hz",
-            a.rate, scenario.run.dt_s
-        );
-    }
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create output directory {}", a.out.display()))?;
-    let pb = progress_bar(1000, &format!("sim {}", a.scenario.display()));
-    let opts = BatchOptions {
+    let pb = progress_bar(
+        1000,
+        "{msg} [{bar:40}] {percent}% ({elapsed}, ETA {eta})",
+        &format!("sim {}", a.scenario.display()),
+    );
+    let req = SimRequest {
+        scenario: &scenario,
+        overrides: a.sets.iter().map(|o| o.origin.clone()).collect(),
         controller: a.controller,
         seed: a.seed,
-        record_rate_hz: a.rate,
+        out: &a.out,
+        rate_hz: a.rate,
+        decimation: a.decimate,
+        plots: !a.no_plots,
     };
-    let (r, mission) = if scenario.mission.is_some() {
-        let (r, m) = chadc_sitl::runner::mission_batch::run(&scenario, &opts, |f| {
-            pb.set_position((f * 1000.0) as u64)
-        })?;
-        (r, Some(m))
-    } else {
-        (
-            batch::run(&scenario, &opts, |f| pb.set_position((f * 1000.0) as u64))?,
-            None,
-        )
-    };
+    let outcome = sim::run(&req, |f| pb.set_position((f * 1000.0) as u64))?;
     pb.finish_and_clear();
-    let csv_path = a.out.join("timeseries.csv");
-    let f = std::fs::File::create(&csv_path)
-        .with_context(|| format!("cannot write {}", csv_path.display()))?;
-    r.recording
-        .write_csv(std::io::BufWriter::new(f))
-        .with_context(|| format!("cannot write {}", csv_path.display()))?;
-    let mut summary = Summary::of(&r);
-    summary.mission = mission.clone();
-    let json_path = a.out.join("summary.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&summary)? + "\n")
-        .with_context(|| format!("cannot write {}", json_path.display()))?;
-    if !a.no_plots {
-        let runs = [figures::Run {
-            label: r.controller.label().to_string(),
-            recording: &r.recording,
-        }];
-        figures::draw_all(
-            &a.out,
-            "",
-            &format!("{} ({})", r.scenario.run.name, r.controller.label()),
-            &runs,
-        )?;
-    }
-    println!(
-        "{} with {}: max steady-state error norm {:.4} m (t >= {} s), {} steps in {:.3} s ({:.0}x real time) -> {}",
-        r.scenario.run.name,
-        r.controller,
-        r.metrics.max_pos_error_norm_m,
-        r.metrics.steady_state_from_s,
-        r.steps,
-        r.wall_s,
-        r.realtime_factor(),
-        a.out.display()
-    );
-    if let Some(m) = &mission {
-        println!(
-            "mission {}: {} items, {}",
-            m.file,
-            m.items,
-            if m.completed {
-                "completed"
-            } else {
-                "NOT completed"
-            }
-        );
-        println!("  leg  to item  t start (s)  t end (s)  max |p - p_d| (m)  rms (m)  reached");
-        for (i, l) in m.legs.iter().enumerate() {
-            println!(
-                "  {:>3}  {:>7}  {:>11.1}  {:>9.1}  {:>17.3}  {:>7.3}  {}",
-                i + 1,
-                l.to_seq,
-                l.t_start_s,
-                l.t_end_s,
-                l.max_tracking_error_m,
-                l.rms_tracking_error_m,
-                if l.reached { "yes" } else { "no (stalled)" }
-            );
-        }
-    }
-    if !r.metrics.ok {
-        let m = &r.metrics;
-        let mut why = Vec::new();
-        if m.control_errors > 0 {
-            why.push(format!(
-                "the control law was singular on {} of {} steps",
-                m.control_errors, r.steps
-            ));
-        }
-        if m.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
-            why.push(format!("it tilted to {:.2} rad", m.max_tilt_rad));
-        }
-        if mission.as_ref().is_some_and(|m| !m.completed) {
-            why.push("the mission did not complete".into());
-        }
-        if why.is_empty() {
-            why.push("it diverged or crashed".into());
-        }
+    print!("{}", outcome.render(&a.out));
+    if let Some(why) = outcome.not_ok_reason() {
         anyhow::bail!(
-            "the run did not stay under control: {}; outputs are in {}",
-            why.join(", "),
+            "the run did not stay under control: {why}; outputs are in {}",
             a.out.display()
         );
     }
@@ -224,11 +201,21 @@ fn cmd_paper(a: PaperArgs) -> Result<()> {
         anyhow::bail!("--seeds must be at least 1");
     }
     let total = 3 + 3 * a.seeds * 2 + 2;
-    let pb = progress_bar(total, "paper");
-    let stderr_is_tty = std::io::stderr().is_terminal();
-    let results = chadc_sitl::paper::run_all(&a.out, a.seeds, |msg| {
-        if stderr_is_tty {
-            pb.set_message(msg.to_string());
+    let pb = progress_bar(
+        total,
+        "{msg} [{bar:40}] {pos}/{len} runs ({elapsed}, ETA {eta})",
+        "paper",
+    );
+    let tty = std::io::stderr().is_terminal();
+    let opts = chadc_sitl::paper::PaperOptions {
+        out: a.out.clone(),
+        seeds: a.seeds,
+        scenario_dir: a.scenario_dir,
+        sets: a.sets,
+        jobs: a.jobs,
+    };
+    let results = chadc_sitl::paper::run_all(&opts, |msg| {
+        if tty {
             pb.inc(1);
         } else {
             eprintln!("paper: {msg}");
@@ -243,9 +230,106 @@ fn cmd_paper(a: PaperArgs) -> Result<()> {
         );
     }
     println!(
-        "{} figures and report.md in {}",
+        "{} files (figures, runs.csv, report.md) and runs/ in {}; scenarios from {}",
         results.files.len(),
-        a.out.display()
+        a.out.display(),
+        results.provenance.source
+    );
+    Ok(())
+}
+
+/// Non-terminal progress: a line at every tenth of the runs, with the time left at this pace.
+struct TextProgress {
+    start: Instant,
+    next_tenth: usize,
+}
+
+impl TextProgress {
+    fn report(&mut self, done: usize, pending: usize) {
+        if pending == 0 || done * 10 < self.next_tenth * pending {
+            return;
+        }
+        self.next_tenth = done * 10 / pending + 1;
+        let elapsed = self.start.elapsed().as_secs_f64();
+        let eta = elapsed / done as f64 * (pending - done) as f64;
+        eprintln!(
+            "sweep: {done}/{pending} runs ({}%), {elapsed:.0} s elapsed, ETA {eta:.0} s",
+            done * 100 / pending
+        );
+    }
+}
+
+fn cmd_sweep(a: SweepArgs) -> Result<()> {
+    if let Some(SweepAction::Merge(m)) = a.action {
+        let r = sweep::merge(&m.dirs, &m.out)?;
+        println!(
+            "merged {} directories: {} runs ({} not ok) -> {}",
+            m.dirs.len(),
+            r.runs_in_dir,
+            r.not_ok,
+            m.out.display()
+        );
+        return Ok(());
+    }
+    let Some(spec_path) = a.spec else {
+        anyhow::bail!("name a sweep specification, or `sweep merge DIR... --out DIR`");
+    };
+    if !(a.rate.is_finite() && a.rate > 0.0) {
+        anyhow::bail!(
+            "--rate must be a positive number of rows per second, got {}",
+            a.rate
+        );
+    }
+    let spec = Spec::load(&spec_path, &a.sets)?;
+    let opts = SweepOptions {
+        out: a.out.clone(),
+        jobs: a.jobs,
+        shard: a.shard,
+        keep_series: a.keep_series,
+        series_rate_hz: a.rate,
+    };
+    let tty = std::io::stderr().is_terminal();
+    let pb = progress_bar(
+        0,
+        "{msg} [{bar:40}] {pos}/{len} runs ({elapsed}, ETA {eta})",
+        &format!("sweep {}", spec.name),
+    );
+    let mut text = TextProgress {
+        start: Instant::now(),
+        next_tenth: 1,
+    };
+    let threads = sweep::pool::threads(a.jobs);
+    let r = sweep::run(&spec, &opts, |p| match p {
+        sweep::Progress::Started { pending, done } => {
+            pb.set_length(pending as u64);
+            if done > 0 {
+                eprintln!(
+                    "sweep: resuming in {}: {done} runs done, {pending} to go",
+                    a.out.display()
+                );
+            } else if !tty {
+                eprintln!("sweep: {pending} runs on {threads} threads");
+            }
+        }
+        sweep::Progress::Finished { done, pending } => {
+            pb.set_position(done as u64);
+            if !tty {
+                text.report(done, pending);
+            }
+        }
+    })?;
+    pb.finish_and_clear();
+    println!(
+        "sweep {}: {} runs{} ({} run now, {} done before; {} not ok) -> {}",
+        spec.name,
+        r.runs_in_dir,
+        a.shard
+            .map(|s| format!(" of {} (shard {s})", r.total_runs))
+            .unwrap_or_default(),
+        r.ran,
+        r.skipped,
+        r.not_ok,
+        r.dir.display()
     );
     Ok(())
 }
@@ -279,6 +363,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Sim(a)) => cmd_sim(a),
         Some(Command::Paper(a)) => cmd_paper(a),
+        Some(Command::Sweep(a)) => cmd_sweep(a),
         Some(Command::Bench(a)) => cmd_bench(a),
         Some(Command::Run(a)) => chadc_sitl::runner::run(*a),
         None => chadc_sitl::runner::run(chadc_sitl::runner::RunArgs::default()),

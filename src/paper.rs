@@ -1,17 +1,28 @@
 //! `chadc-sitl paper`: every experiment of the paper's section 4 in one command, with figures
 //! overlaying the controllers as the paper does and a report beside the paper's numbers.
+//!
+//! The scenarios are read when the command runs (`mission/paper/*.toml`, or `--scenario-dir`),
+//! `--set` overrides apply to each, and every run leaves its `summary.json` and resolved
+//! scenario (with its SHA-256 and the binary's version) under `runs/`, with one row per run in
+//! `runs.csv`, so the report can be audited without running anything again.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::config::{ConfigError, Scenario};
+use crate::config::{ConfigError, Override, Resolved, Scenario};
 use crate::control::ControllerKind;
 use crate::disturbance::SpeedReference;
-use crate::report::figures::{self, Run};
+use crate::report::Summary;
+use crate::report::figures::{self, FigureSink, Run, SpreadRun};
 use crate::report::plots::PlotError;
-use crate::runner::batch::{self, BatchOptions, BatchResult};
+use crate::report::sim::RESOLVED_FILE;
+use crate::runner::batch::{self, BatchOptions, BatchResult, RunError, StepSink};
+use crate::sim::Snapshot;
+use crate::sweep::pool;
+use crate::sweep::table::{Cell, ColType, ColumnSpec, csv_header, csv_line};
 
-/// The paper scenarios, compiled in so the command works from any directory.
+/// The paper scenarios as shipped, compiled in: `paper` falls back to them when there is no
+/// `mission/paper/` where it runs, and `bench` flies scenario 1.
 pub const SCENARIO1: (&str, &str) = (
     "mission/paper/scenario1.toml",
     include_str!("../mission/paper/scenario1.toml"),
@@ -24,6 +35,10 @@ pub const SCENARIO2: (&str, &str) = (
     "mission/paper/scenario2.toml",
     include_str!("../mission/paper/scenario2.toml"),
 );
+
+/// Turbulence figures show the spread over at most this many seeds (the metrics use them all),
+/// which bounds the memory their envelopes take.
+pub const SPREAD_SEEDS_MAX: u64 = 20;
 
 /// The paper's reported maximum steady-state tracking error norms (section 4).
 pub const PAPER_SCENARIO1: [(ControllerKind, f64); 3] = [
@@ -46,6 +61,8 @@ pub enum PaperError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
     Plot(#[from] PlotError),
     /// (The cause is in the message, not a `#[source]`, so a chain printer shows it once.)
     #[error("{path}: {cause}")]
@@ -53,6 +70,13 @@ pub enum PaperError {
         path: PathBuf,
         cause: std::io::Error,
     },
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> PaperError + '_ {
+    move |cause| PaperError::Io {
+        path: path.to_path_buf(),
+        cause,
+    }
 }
 
 /// Load a compiled-in scenario.
@@ -88,53 +112,69 @@ pub struct FailureResponse {
     pub max_abs_eh_rad: f64,
 }
 
-/// Measure the failure response of a scenario-2 recording from `t_fail_s` on.
-pub fn failure_response(r: &BatchResult, t_fail_s: f64) -> FailureResponse {
-    let rows: Vec<_> = r
-        .recording
-        .rows
-        .iter()
-        .filter(|s| s.time.as_secs_f64() >= t_fail_s)
-        .collect();
-    let ex: Vec<f64> = rows
-        .iter()
-        .map(|s| s.state.pos_m.x - s.reference.pos_m.x)
-        .collect();
-    let ey: Vec<f64> = rows
-        .iter()
-        .map(|s| s.state.pos_m.y - s.reference.pos_m.y)
-        .collect();
-    let ez: Vec<f64> = rows
-        .iter()
-        .map(|s| s.state.pos_m.z - s.reference.pos_m.z)
-        .collect();
-    let eh: Vec<f64> = rows
-        .iter()
-        .map(|s| s.state.euler_rad.z - s.reference.yaw_rad)
-        .collect();
-    let amax = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    FailureResponse {
-        max_abs_ex_m: amax(&ex),
-        max_abs_ey_m: amax(&ey),
-        min_ez_m: ez.iter().cloned().fold(0.0, f64::min),
-        max_abs_eh_rad: amax(&eh),
+/// [`FailureResponse`] taken step by step from `t_fail_s` on.
+#[derive(Debug, Clone, Copy)]
+pub struct FailureAcc {
+    from_us: u64,
+    r: FailureResponse,
+}
+
+impl FailureAcc {
+    pub fn new(t_fail_s: f64) -> Self {
+        FailureAcc {
+            from_us: crate::time::SimTime::from_secs_f64(t_fail_s).as_micros(),
+            r: FailureResponse {
+                max_abs_ex_m: 0.0,
+                max_abs_ey_m: 0.0,
+                min_ez_m: 0.0,
+                max_abs_eh_rad: 0.0,
+            },
+        }
+    }
+
+    /// One step.
+    pub fn add(&mut self, s: &Snapshot) {
+        if s.time.as_micros() < self.from_us {
+            return;
+        }
+        let e = s.state.pos_m - s.reference.pos_m;
+        let r = &mut self.r;
+        r.max_abs_ex_m = r.max_abs_ex_m.max(e.x.abs());
+        r.max_abs_ey_m = r.max_abs_ey_m.max(e.y.abs());
+        r.min_ez_m = r.min_ez_m.min(e.z);
+        r.max_abs_eh_rad = r
+            .max_abs_eh_rad
+            .max((s.state.euler_rad.z - s.reference.yaw_rad).abs());
+    }
+
+    pub fn response(&self) -> FailureResponse {
+        self.r
     }
 }
 
-/// Draw the figures of these runs overlaid, labelled by controller.
-fn draw<'a>(
-    out: &Path,
-    prefix: &str,
-    subtitle: &str,
-    results: impl Iterator<Item = &'a BatchResult>,
-) -> Result<Vec<PathBuf>, PlotError> {
-    let runs: Vec<Run<'_>> = results
-        .map(|r| Run {
-            label: r.controller.label().into(),
-            recording: &r.recording,
-        })
-        .collect();
-    figures::draw_all(out, prefix, subtitle, &runs)
+impl StepSink for FailureAcc {
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
+        self.add(snap);
+        Ok(())
+    }
+}
+
+/// Measure the failure response of a scenario-2 recording from `t_fail_s` on.
+pub fn failure_response(r: &BatchResult, t_fail_s: f64) -> FailureResponse {
+    let mut acc = FailureAcc::new(t_fail_s);
+    r.recording.rows.iter().for_each(|s| acc.add(s));
+    acc.response()
+}
+
+/// Where the scenarios came from, and what ran: recorded in `report.md`.
+#[derive(Debug, Clone, Default)]
+pub struct Provenance {
+    /// `mission/paper` (read now), another directory, or the compiled-in copies.
+    pub source: String,
+    /// Each scenario file with the SHA-256 of its resolved form (overrides applied; before the
+    /// controller and seed of each run).
+    pub scenarios: Vec<(String, String)>,
+    pub overrides: Vec<String>,
 }
 
 /// Everything the paper command computed.
@@ -144,122 +184,376 @@ pub struct PaperResults {
     pub ground_speed: Vec<(ControllerKind, Vec<f64>)>,
     pub scenario2: Vec<(BatchResult, FailureResponse)>,
     pub files: Vec<PathBuf>,
+    pub provenance: Provenance,
 }
 
-/// Run every experiment, write figures and `report.md` into `out`. `progress(message)` is told
-/// what is running.
+/// What `paper` runs and from where.
+#[derive(Debug, Clone)]
+pub struct PaperOptions {
+    pub out: PathBuf,
+    /// Turbulence seeds per controller in scenario 1.
+    pub seeds: u64,
+    /// The directory holding `scenario1.toml`, `scenario1-no-turbulence.toml` and
+    /// `scenario2.toml`; `None`: `mission/paper` if it is here, else the compiled-in copies.
+    pub scenario_dir: Option<PathBuf>,
+    /// `--set` overrides, applied to every scenario.
+    pub sets: Vec<Override>,
+    /// Threads (0: every core).
+    pub jobs: usize,
+}
+
+/// The three scenario files of the paper, read from `opts`' directory (or compiled in).
+fn load_scenarios(opts: &PaperOptions) -> Result<([Scenario; 3], String), PaperError> {
+    let files = [SCENARIO1, SCENARIO1_DET, SCENARIO2];
+    let dir = opts.scenario_dir.clone().or_else(|| {
+        let d = PathBuf::from("mission/paper");
+        d.join("scenario1.toml").is_file().then_some(d)
+    });
+    let load = |(name, text): (&str, &str)| -> Result<Scenario, ConfigError> {
+        match &dir {
+            Some(d) => {
+                let file = Path::new(name).file_name().unwrap_or_default();
+                Scenario::load_with(&d.join(file), &opts.sets)
+            }
+            None => Scenario::parse_with(text, Path::new(name), &opts.sets),
+        }
+    };
+    let [a, b, c] = files;
+    let source = match &dir {
+        Some(d) => format!("{} (read when the command ran)", d.display()),
+        None => "the copies compiled into the binary (no mission/paper/ in the working directory)"
+            .into(),
+    };
+    Ok(([load(a)?, load(b)?, load(c)?], source))
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Experiment {
+    S1NoTurbulence,
+    S1Turbulence,
+    S1GroundSpeed,
+    S2Failure,
+}
+
+impl Experiment {
+    fn id(self) -> &'static str {
+        match self {
+            Experiment::S1NoTurbulence => "s1-no-turbulence",
+            Experiment::S1Turbulence => "s1-turbulence",
+            Experiment::S1GroundSpeed => "s1-turbulence-ground-speed",
+            Experiment::S2Failure => "s2-failure",
+        }
+    }
+}
+
+struct Job {
+    exp: Experiment,
+    scenario: Scenario,
+    figures: bool,
+    failure_from_s: Option<f64>,
+}
+
+struct JobResult {
+    result: BatchResult,
+    resolved: Resolved,
+    figures: Option<FigureSink>,
+    failure: Option<FailureResponse>,
+}
+
+fn fly(job: &Job) -> Result<JobResult, PaperError> {
+    let resolved = job.scenario.resolved()?;
+    let dt_us = (job.scenario.run.dt_s * 1e6).round() as u64;
+    let mut sinks = (
+        job.figures.then(|| FigureSink::new(dt_us)),
+        job.failure_from_s.map(FailureAcc::new),
+    );
+    let opts = BatchOptions {
+        controller: None,
+        seed: None,
+        record_rate_hz: 0.0,
+    };
+    let result = batch::run_with(&job.scenario, &opts, &mut sinks, |_| {})?;
+    let (mut figures, failure) = sinks;
+    if job.exp == Experiment::S1Turbulence
+        && let Some(f) = figures.as_mut()
+    {
+        // Kept until every seed is done: at most 1024 bins, enough for a 1000 px figure.
+        f.compact(1024);
+    }
+    Ok(JobResult {
+        result,
+        resolved,
+        figures,
+        failure: failure.map(|f| f.response()),
+    })
+}
+
+/// `runs.csv`'s columns.
+fn run_columns() -> Vec<ColumnSpec> {
+    let c = ColumnSpec::new;
+    vec![
+        c("experiment", ColType::Str),
+        c("scenario", ColType::Str),
+        c("scenario_file", ColType::Str),
+        c("controller", ColType::Str),
+        c("seed", ColType::Int),
+        c("max_pos_error_norm_m", ColType::Float),
+        c("rms_pos_error_norm_m", ColType::Float),
+        c("max_tilt_rad", ColType::Float),
+        c("max_heading_error_rad", ColType::Float),
+        c("control_errors", ColType::Int),
+        c("ok", ColType::Bool),
+        c("steps", ColType::Int),
+        c("wall_s", ColType::Float),
+        c("scenario_sha256", ColType::Str),
+        c("summary", ColType::Str),
+    ]
+}
+
+/// Run every experiment, write figures, `report.md`, `runs.csv` and each run's files into
+/// `opts.out`. `progress(message)` is told what is running.
 pub fn run_all(
-    out: &Path,
-    seeds: u64,
+    opts: &PaperOptions,
     mut progress: impl FnMut(&str),
 ) -> Result<PaperResults, PaperError> {
-    std::fs::create_dir_all(out).map_err(|cause| PaperError::Io {
-        path: out.to_path_buf(),
-        cause,
-    })?;
-    let s1 = builtin(SCENARIO1)?;
-    let s1_det = builtin(SCENARIO1_DET)?;
-    let s2 = builtin(SCENARIO2)?;
+    let out = opts.out.as_path();
+    let seeds = opts.seeds;
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let ([s1, s1_det, s2], source) = load_scenarios(opts)?;
+    let mut s1_gs = s1.clone();
+    s1_gs.turbulence.speed_reference = SpeedReference::GroundSpeed;
+    let provenance = Provenance {
+        source,
+        scenarios: [&s1, &s1_det, &s2]
+            .iter()
+            .map(|s| {
+                Ok((
+                    s.source
+                        .as_ref()
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default(),
+                    s.resolved()?.sha256,
+                ))
+            })
+            .collect::<Result<_, ConfigError>>()?,
+        overrides: opts.sets.iter().map(|o| o.origin.clone()).collect(),
+    };
     let trio = [
         ControllerKind::Smc,
         ControllerKind::ChadcSign,
         ControllerKind::ChadcSat,
     ];
-    let mut files = Vec::new();
-    let rec = |k: ControllerKind, seed: Option<u64>, hz: f64| BatchOptions {
-        controller: Some(k),
-        seed,
-        record_rate_hz: hz,
+    let t_fail = s2.failure.first().map(|f| f.t_s).unwrap_or(50.0);
+    let with = |s: &Scenario, k: ControllerKind, seed: Option<u64>| {
+        batch::prepare(
+            s,
+            &BatchOptions {
+                controller: Some(k),
+                seed,
+                record_rate_hz: 0.0,
+            },
+        )
     };
-
-    // 1. Scenario 1 without turbulence: deterministic.
-    progress("scenario 1 without turbulence: SMC, CHADC sign, CHADC sat");
-    let mut deterministic = Vec::new();
+    let mut jobs = Vec::new();
     for k in trio {
-        deterministic.push(batch::run(&s1_det, &rec(k, None, 100.0), |_| {})?);
+        jobs.push(Job {
+            exp: Experiment::S1NoTurbulence,
+            scenario: with(&s1_det, k, None),
+            figures: true,
+            failure_from_s: None,
+        });
     }
-    files.extend(draw(
+    for k in trio {
+        for seed in 1..=seeds {
+            jobs.push(Job {
+                exp: Experiment::S1Turbulence,
+                scenario: with(&s1, k, Some(seed)),
+                figures: seed <= SPREAD_SEEDS_MAX,
+                failure_from_s: None,
+            });
+        }
+    }
+    for k in trio {
+        for seed in 1..=seeds {
+            jobs.push(Job {
+                exp: Experiment::S1GroundSpeed,
+                scenario: with(&s1_gs, k, Some(seed)),
+                figures: false,
+                failure_from_s: None,
+            });
+        }
+    }
+    for k in [ControllerKind::ChadcSat, ControllerKind::Dofl] {
+        jobs.push(Job {
+            exp: Experiment::S2Failure,
+            scenario: with(&s2, k, None),
+            figures: true,
+            failure_from_s: Some(t_fail),
+        });
+    }
+    let n = jobs.len();
+    let mut results: Vec<Option<JobResult>> = (0..n).map(|_| None).collect();
+    let mut finished = 0;
+    pool::run(
+        n,
+        opts.jobs,
+        |i| fly(&jobs[i]),
+        |i, r| {
+            finished += 1;
+            progress(&format!(
+                "{finished}/{n} runs: {} {} seed {} done",
+                jobs[i].exp.id(),
+                r.result.controller.label(),
+                r.result.seed
+            ));
+            results[i] = Some(r);
+            Ok(())
+        },
+    )?;
+    let results: Vec<JobResult> = results.into_iter().flatten().collect();
+
+    // Each run's summary and resolved scenario, and runs.csv.
+    let mut csv = csv_header(&run_columns());
+    csv.push('\n');
+    for (job, jr) in jobs.iter().zip(&results) {
+        let r = &jr.result;
+        let rel = PathBuf::from("runs").join(job.exp.id()).join(format!(
+            "{}-seed{}",
+            r.controller.name(),
+            r.seed
+        ));
+        let dir = out.join(&rel);
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let scn = dir.join(RESOLVED_FILE);
+        std::fs::write(&scn, &jr.resolved.text).map_err(io(&scn))?;
+        let summary = Summary::of(r, &jr.resolved, Some(RESOLVED_FILE), &provenance.overrides);
+        let json = dir.join("summary.json");
+        let text = serde_json::to_string_pretty(&summary).map_err(|e| PaperError::Io {
+            path: json.clone(),
+            cause: std::io::Error::other(e),
+        })?;
+        std::fs::write(&json, text + "\n").map_err(io(&json))?;
+        let m = &r.metrics;
+        csv.push_str(&csv_line(&[
+            Cell::Str(job.exp.id().into()),
+            Cell::Str(r.scenario.run.name.clone()),
+            Cell::Str(
+                r.scenario
+                    .source
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+            ),
+            Cell::Str(r.controller.name().into()),
+            Cell::Int(i64::try_from(r.seed).unwrap_or(i64::MAX)),
+            Cell::Float(m.max_pos_error_norm_m),
+            Cell::Float(m.rms_pos_error_norm_m),
+            Cell::Float(m.max_tilt_rad),
+            Cell::Float(m.max_heading_error_rad),
+            Cell::Int(i64::try_from(m.control_errors).unwrap_or(i64::MAX)),
+            Cell::Bool(m.ok),
+            Cell::Int(i64::try_from(r.steps).unwrap_or(i64::MAX)),
+            Cell::Float(r.wall_s),
+            Cell::Str(jr.resolved.sha256.clone()),
+            Cell::Str(rel.join("summary.json").display().to_string()),
+        ]));
+        csv.push('\n');
+    }
+    let csv_path = out.join("runs.csv");
+    std::fs::write(&csv_path, csv).map_err(io(&csv_path))?;
+    let mut files = vec![csv_path];
+
+    // Figures.
+    let of = |exp: Experiment| {
+        jobs.iter()
+            .zip(&results)
+            .filter(move |(j, _)| j.exp == exp)
+            .map(|(_, r)| r)
+    };
+    let runs = |exp: Experiment| -> Vec<Run<'_>> {
+        of(exp)
+            .filter_map(|r| {
+                r.figures.as_ref().map(|f| Run {
+                    label: r.result.controller.label().into(),
+                    kind: r.result.controller,
+                    figures: f,
+                })
+            })
+            .collect()
+    };
+    files.extend(figures::draw_all(
         out,
         "s1_no_turbulence_",
         "scenario 1, no turbulence",
-        deterministic.iter(),
+        &runs(Experiment::S1NoTurbulence),
+        s1_det.run.steady_state_from_s,
     )?);
-
-    // 2. Scenario 1 with turbulence, over seeds; figures for the first seed.
-    let mut turbulent = Vec::new();
-    let mut first_seed_runs = Vec::new();
-    for k in trio {
-        let mut metrics = Vec::new();
-        for seed in 1..=seeds {
-            progress(&format!(
-                "scenario 1 with turbulence: {} seed {seed}/{seeds}",
-                k.label()
-            ));
-            let hz = if seed == 1 { 100.0 } else { 0.0 };
-            let r = batch::run(&s1, &rec(k, Some(seed), hz), |_| {})?;
-            metrics.push(r.metrics.max_pos_error_norm_m);
-            if seed == 1 {
-                first_seed_runs.push(r);
-            }
-        }
-        turbulent.push((k, metrics));
-    }
-    files.extend(draw(
+    let spread: Vec<SpreadRun<'_>> = trio
+        .iter()
+        .map(|&k| SpreadRun {
+            label: k.label().into(),
+            kind: k,
+            runs: of(Experiment::S1Turbulence)
+                .filter(|r| r.result.controller == k)
+                .filter_map(|r| r.figures.as_ref())
+                .collect(),
+        })
+        .collect();
+    let shown = seeds.min(SPREAD_SEEDS_MAX);
+    files.extend(figures::draw_spread(
         out,
-        "s1_turbulence_seed1_",
-        "scenario 1, turbulence seed 1",
-        first_seed_runs.iter(),
+        "s1_turbulence_",
+        &format!("scenario 1, turbulence: median and 10-90 % band over seeds 1-{shown}"),
+        &spread,
+        s1.run.steady_state_from_s,
     )?);
-
-    // 3. Sensitivity: the paper's literal V (ground speed) in the turbulence filters.
-    let mut s1_gs = s1.clone();
-    s1_gs.turbulence.speed_reference = SpeedReference::GroundSpeed;
-    let mut ground_speed = Vec::new();
-    for k in trio {
-        progress(&format!(
-            "scenario 1, turbulence driven by ground speed: {}",
-            k.label()
-        ));
-        let mut metrics = Vec::new();
-        for seed in 1..=seeds {
-            metrics.push(
-                batch::run(&s1_gs, &rec(k, Some(seed), 0.0), |_| {})?
-                    .metrics
-                    .max_pos_error_norm_m,
-            );
-        }
-        ground_speed.push((k, metrics));
-    }
-
-    // 4. Scenario 2: CHADC against DOFL under a 10 % front-rotor failure.
-    progress("scenario 2: CHADC sat and DOFL, 10 % front rotor failure");
-    let t_fail = s2.failure.first().map(|f| f.t_s).unwrap_or(50.0);
-    let mut scenario2 = Vec::new();
-    for k in [ControllerKind::ChadcSat, ControllerKind::Dofl] {
-        let r = batch::run(&s2, &rec(k, None, 100.0), |_| {})?;
-        let fr = failure_response(&r, t_fail);
-        scenario2.push((r, fr));
-    }
-    files.extend(draw(
+    files.extend(figures::draw_all(
         out,
         "s2_",
-        "scenario 2, 10 % front rotor failure at 50 s",
-        scenario2.iter().map(|(r, _)| r),
+        &format!("scenario 2, 10 % front rotor failure at {t_fail} s"),
+        &runs(Experiment::S2Failure),
+        s2.run.steady_state_from_s,
     )?);
 
-    let results = PaperResults {
+    let metrics_of = |exp: Experiment| -> Vec<(ControllerKind, Vec<f64>)> {
+        trio.iter()
+            .map(|&k| {
+                (
+                    k,
+                    of(exp)
+                        .filter(|r| r.result.controller == k)
+                        .map(|r| r.result.metrics.max_pos_error_norm_m)
+                        .collect(),
+                )
+            })
+            .collect()
+    };
+    let turbulent = metrics_of(Experiment::S1Turbulence);
+    let ground_speed = metrics_of(Experiment::S1GroundSpeed);
+    let mut deterministic = Vec::new();
+    let mut scenario2 = Vec::new();
+    for (job, jr) in jobs.into_iter().zip(results) {
+        match job.exp {
+            Experiment::S1NoTurbulence => deterministic.push(jr.result),
+            Experiment::S2Failure => scenario2.push((
+                jr.result,
+                jr.failure.unwrap_or(FailureAcc::new(t_fail).response()),
+            )),
+            _ => {}
+        }
+    }
+    let mut results = PaperResults {
         deterministic,
         turbulent,
         ground_speed,
         scenario2,
         files,
+        provenance,
     };
     let report = render_report(&results, seeds, t_fail);
     let path = out.join("report.md");
-    std::fs::write(&path, report).map_err(|cause| PaperError::Io {
-        path: path.clone(),
-        cause,
-    })?;
+    std::fs::write(&path, report).map_err(io(&path))?;
+    results.files.push(path);
     Ok(results)
 }
 
@@ -348,11 +642,15 @@ pub fn render_report(r: &PaperResults, seeds: u64, t_fail_s: f64) -> String {
     }
     let _ = writeln!(
         md,
-        "\nFigures (SMC, CHADC sign and CHADC sat overlaid, as the paper's Figs. 3-10):"
+        "\nFigures (SMC, CHADC sign and CHADC sat overlaid, as the paper's Figs. 3-10), drawn from every \
+         1 ms step: per pixel column a band from the least to the largest value and a line through the mean, \
+         so a sign law's chattering shows as a band:"
     );
     let _ = writeln!(
         md,
-        "`s1_no_turbulence_*.png` (deterministic) and `s1_turbulence_seed1_*.png` (turbulence seed 1).\n"
+        "`s1_no_turbulence_*.png` (deterministic) and `s1_turbulence_*.png` (per controller the median over \
+         seeds 1-{} and a band from the 10 % to the 90 % quantile).\n",
+        seeds.min(SPREAD_SEEDS_MAX)
     );
 
     let _ = writeln!(
@@ -386,6 +684,36 @@ pub fn render_report(r: &PaperResults, seeds: u64, t_fail_s: f64) -> String {
          failure's force is mismatched); y is essentially unaffected (`d_up = 0`).\n"
     );
     md.push_str(&why_text(r));
+    md.push_str(&provenance_text(&r.provenance));
+    md
+}
+
+/// Where the inputs came from: the scenario files with their SHA-256, the overrides, the binary.
+fn provenance_text(p: &Provenance) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "\n## What ran\n");
+    let _ = writeln!(
+        md,
+        "chadc-sitl {}; scenarios from {}{}. The SHA-256 of each scenario as resolved (every field \
+         written out, overrides applied):\n",
+        env!("CARGO_PKG_VERSION"),
+        p.source,
+        if p.overrides.is_empty() {
+            String::new()
+        } else {
+            format!(", with {}", p.overrides.join(" "))
+        }
+    );
+    for (file, sha) in &p.scenarios {
+        let _ = writeln!(md, "- `{file}`: `{sha}`");
+    }
+    let _ = writeln!(
+        md,
+        "\nEvery run (controller and seed set on top of these) has its `summary.json` and its resolved \
+         scenario `{RESOLVED_FILE}` under `runs/EXPERIMENT/CONTROLLER-seedN/`; `runs.csv` has one row per \
+         run with its metrics and the SHA-256 of its resolved scenario (`sha256sum` of that file). \
+         `chadc-sitl sim runs/.../{RESOLVED_FILE}` runs one again."
+    );
     md
 }
 
@@ -494,6 +822,7 @@ mod tests {
             ground_speed: vec![(ControllerKind::ChadcSat, vec![0.3, 0.1, 0.2])],
             scenario2: vec![],
             files: vec![],
+            provenance: Provenance::default(),
         };
         let t = why_text(&r);
         assert!(

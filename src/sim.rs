@@ -132,8 +132,8 @@ impl Sim {
         let u1 = init.u1_n.unwrap_or_else(|| params.hover_thrust_n());
         let mut rotors = Rotors::new(scenario.rotors);
         rotors.settle_at(&params, &[u1, 0.0, 0.0, 0.0]);
-        let mean_wind = MeanWind::new(Vector3::from(scenario.wind.mean_mps), &scenario.wind.gust)
-            .map_err(invalid)?;
+        let (wind0, gusts) = scenario.wind.scaled();
+        let mean_wind = MeanWind::new(wind0, &gusts).map_err(invalid)?;
         let failures = FailureSchedule::new(&scenario.failure).map_err(invalid)?;
         let turbulence = scenario
             .turbulence

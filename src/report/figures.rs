@@ -1,16 +1,16 @@
-//! The paper's figures (Figs. 3-13) for one run or overlaid for several.
+//! The paper's figures (Figs. 3-13) for one run or overlaid for several, drawn from the
+//! full-rate signal: a [`FigureSink`] takes every step of a run into min/max envelopes
+//! ([`super::envelope`]), so a sign law's chattering shows as a band, not as an aliased line.
+//! Each controller keeps its colour in every figure; where one curve is four times or more
+//! another over the steady-state window, a zoomed panel of the small ones follows.
 
 use std::path::{Path, PathBuf};
 
-use super::Recording;
-use super::plots::{Panel, PlotError, Series, draw};
+use super::envelope::{Column, Envelope, spread};
+use super::plots::{LegendEntry, Panel, PlotError, Trace, controller_color, draw};
+use crate::control::ControllerKind;
+use crate::runner::batch::StepSink;
 use crate::sim::Snapshot;
-
-/// One labelled run to draw.
-pub struct Run<'a> {
-    pub label: String,
-    pub recording: &'a Recording,
-}
 
 type Extract = fn(&Snapshot) -> f64;
 
@@ -18,10 +18,16 @@ struct FigureSpec {
     /// Only for runs whose controller uses the observer (SMC's estimates are zero by design, so
     /// its "estimation error" would just be the disturbance).
     observer_only: bool,
+    /// Add a zoomed panel where one curve dwarfs another.
+    zoom: bool,
     file: &'static str,
     title: &'static str,
     panels: &'static [(&'static str, Extract)],
 }
+
+/// A zoomed panel is added when the largest curve's range over the window is this many times
+/// a smaller one's or more (which then spans a quarter of the panel or less).
+pub const ZOOM_RATIO: f64 = 4.0;
 
 fn e_x(s: &Snapshot) -> f64 {
     s.state.pos_m.x - s.reference.pos_m.x
@@ -37,12 +43,14 @@ fn e_z(s: &Snapshot) -> f64 {
 const FIGURES: &[FigureSpec] = &[
     FigureSpec {
         observer_only: false,
+        zoom: true,
         file: "position_error.png",
         title: "Position error (paper Figs. 5, 11)",
         panels: &[("e_x (m)", e_x), ("e_y (m)", e_y), ("e_z (m)", e_z)],
     },
     FigureSpec {
         observer_only: false,
+        zoom: true,
         file: "euler_angles.png",
         title: "Roll, pitch and heading error (paper Figs. 6, 12)",
         panels: &[
@@ -53,6 +61,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: false,
+        zoom: false,
         file: "control_inputs.png",
         title: "Control inputs U (paper Figs. 7, 13)",
         panels: &[
@@ -64,6 +73,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: true,
+        zoom: false,
         file: "observer_error_forces.png",
         title: "Observer estimation error e_d1 (paper Fig. 8)",
         panels: &[
@@ -74,6 +84,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: true,
+        zoom: false,
         file: "observer_error_kinematics.png",
         title: "Observer estimation error e_d2, e_d4 (paper Fig. 9)",
         panels: &[
@@ -84,6 +95,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: true,
+        zoom: false,
         file: "observer_error_moments.png",
         title: "Observer estimation error e_d3, e_d5 (paper Fig. 10)",
         panels: &[
@@ -94,6 +106,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: false,
+        zoom: false,
         file: "drag_disturbance.png",
         title: "Drag force disturbances (paper Fig. 3)",
         panels: &[
@@ -104,6 +117,7 @@ const FIGURES: &[FigureSpec] = &[
     },
     FigureSpec {
         observer_only: false,
+        zoom: false,
         file: "failure_disturbance.png",
         title: "Rotor failure disturbances (paper Fig. 4)",
         panels: &[
@@ -114,128 +128,333 @@ const FIGURES: &[FigureSpec] = &[
     },
 ];
 
-/// The panels of `fig` for `runs` (with their sample times), or `None` when the figure has
-/// nothing to show: an observer figure shows only the runs whose law uses the observer, and a
-/// figure whose every line is zero is left out.
-fn panels_of<'a>(
-    fig: &FigureSpec,
-    runs: &[Run<'_>],
-    times: &'a [Vec<f64>],
-) -> Option<Vec<Panel<'a>>> {
-    let shown: Vec<usize> = (0..runs.len())
-        .filter(|&i| {
-            !fig.observer_only
-                || runs[i]
-                    .recording
-                    .rows
-                    .iter()
-                    .any(|s| s.diag.d_hat != [0.0; 9])
-        })
+/// Every panel's quantity, in figure order: the channels of a run's envelope.
+fn extracts() -> impl Iterator<Item = Extract> {
+    FIGURES
+        .iter()
+        .flat_map(|f| f.panels.iter().map(|(_, e)| *e))
+}
+
+/// The channel index of panel `p` of figure `f`.
+fn channel(f: usize, p: usize) -> usize {
+    FIGURES[..f].iter().map(|f| f.panels.len()).sum::<usize>() + p
+}
+
+/// A run's figure data, taken step by step at full rate (bounded memory at any duration).
+#[derive(Debug, Clone)]
+pub struct FigureSink {
+    env: Envelope,
+    extracts: Vec<Extract>,
+    values: Vec<f64>,
+    uses_observer: bool,
+}
+
+impl FigureSink {
+    /// For a run of step `dt_us`.
+    pub fn new(dt_us: u64) -> Self {
+        let extracts: Vec<Extract> = extracts().collect();
+        FigureSink {
+            env: Envelope::new(extracts.len(), dt_us),
+            values: vec![0.0; extracts.len()],
+            extracts,
+            uses_observer: false,
+        }
+    }
+
+    /// The envelope: one channel per panel of every figure.
+    pub fn envelope(&self) -> &Envelope {
+        &self.env
+    }
+
+    /// Keep at most `max_bins` bins (see [`Envelope::compact`]).
+    pub fn compact(&mut self, max_bins: usize) {
+        self.env.compact(max_bins);
+    }
+
+    /// The channel of a figure's panel, by file name and panel index (for tests and callers
+    /// that check a figure's data).
+    pub fn channel_of(file: &str, panel: usize) -> Option<usize> {
+        let f = FIGURES.iter().position(|f| f.file == file)?;
+        (panel < FIGURES[f].panels.len()).then(|| channel(f, panel))
+    }
+}
+
+impl StepSink for FigureSink {
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
+        for (v, f) in self.values.iter_mut().zip(&self.extracts) {
+            *v = f(snap);
+        }
+        self.uses_observer |= snap.diag.d_hat != [0.0; 9];
+        self.env.push(snap.time.as_micros(), &self.values);
+        Ok(())
+    }
+}
+
+/// One labelled run to draw.
+pub struct Run<'a> {
+    pub label: String,
+    pub kind: ControllerKind,
+    pub figures: &'a FigureSink,
+}
+
+/// Several runs of one controller (seeds) drawn as their spread: the median over the runs and
+/// a band from the 10 % to the 90 % quantile (of each bin's least and largest values, so a
+/// chattering signal's band is kept).
+pub struct SpreadRun<'a> {
+    pub label: String,
+    pub kind: ControllerKind,
+    pub runs: Vec<&'a FigureSink>,
+}
+
+/// What one trace of a figure is drawn from.
+struct Source<'a> {
+    label: String,
+    kind: ControllerKind,
+    uses_observer: bool,
+    columns: Box<dyn Fn(usize) -> Vec<Column> + 'a>,
+    all_zero: Box<dyn Fn(usize) -> bool + 'a>,
+}
+
+/// The range (max hi - min lo) of `cols` from `from_s` on.
+fn range_from(cols: &[Column], from_s: f64) -> f64 {
+    let (lo, hi) = cols
+        .iter()
+        .filter(|c| c.t0_s >= from_s)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| {
+            (l.min(c.lo), h.max(c.hi))
+        });
+    if hi >= lo { hi - lo } else { 0.0 }
+}
+
+/// The panels of figure `f` for `sources`, or `None` when the figure has nothing to show: an
+/// observer figure shows only the runs whose law uses the observer, and a figure whose every
+/// line is zero is left out.
+fn panels_of(
+    f: usize,
+    sources: &[Source<'_>],
+    zoom_from_s: f64,
+) -> Option<(Vec<Panel>, Vec<usize>)> {
+    let fig = &FIGURES[f];
+    let shown: Vec<usize> = (0..sources.len())
+        .filter(|&i| !fig.observer_only || sources[i].uses_observer)
         .collect();
     if shown.is_empty() {
         return None;
     }
-    let panels: Vec<Panel<'_>> = fig
-        .panels
-        .iter()
-        .map(|(label, f)| Panel {
-            y_label: (*label).to_string(),
-            series: shown
-                .iter()
-                .map(|&i| Series {
-                    label: runs[i].label.clone(),
-                    color: i,
-                    t: times[i].as_slice(),
-                    y: runs[i].recording.column(f),
-                })
-                .collect(),
-        })
-        .collect();
     // A figure of a disturbance the scenario does not have (no drag in scenario 2) would be
     // a flat line at zero: leave it out.
-    if panels
-        .iter()
-        .all(|p| p.series.iter().all(|s| s.y.iter().all(|&v| v == 0.0)))
-    {
+    if (0..fig.panels.len()).all(|p| shown.iter().all(|&i| (sources[i].all_zero)(channel(f, p)))) {
         return None;
     }
-    Some(panels)
+    let mut panels = Vec::new();
+    for (p, (label, _)) in fig.panels.iter().enumerate() {
+        let traces: Vec<Trace> = shown
+            .iter()
+            .map(|&i| Trace {
+                label: sources[i].label.clone(),
+                color: controller_color(sources[i].kind),
+                cols: (sources[i].columns)(channel(f, p)),
+            })
+            .collect();
+        let zoom = if fig.zoom && traces.len() > 1 {
+            let ranges: Vec<f64> = traces
+                .iter()
+                .map(|t| range_from(&t.cols, zoom_from_s))
+                .collect();
+            let big = ranges.iter().cloned().fold(0.0, f64::max);
+            let small: Vec<usize> = (0..traces.len())
+                .filter(|&i| ranges[i] * ZOOM_RATIO <= big)
+                .collect();
+            let t_end = traces
+                .iter()
+                .flat_map(|t| t.cols.last())
+                .map(|c| c.t1_s)
+                .fold(f64::NEG_INFINITY, f64::max);
+            (!small.is_empty() && big > 0.0 && t_end > zoom_from_s).then(|| Panel {
+                y_label: format!("{label}, zoom"),
+                traces: small
+                    .iter()
+                    .map(|&i| Trace {
+                        label: traces[i].label.clone(),
+                        color: traces[i].color,
+                        cols: traces[i].cols.clone(),
+                    })
+                    .collect(),
+                x_range_s: Some((zoom_from_s, t_end)),
+            })
+        } else {
+            None
+        };
+        panels.push(Panel {
+            y_label: (*label).to_string(),
+            traces,
+            x_range_s: None,
+        });
+        panels.extend(zoom);
+    }
+    Some((panels, shown))
 }
 
-/// Draw every figure for `runs` (overlaid) into `dir`, file names prefixed by `prefix`.
-/// Returns the files written.
+fn draw_sources(
+    dir: &Path,
+    prefix: &str,
+    subtitle: &str,
+    sources: &[Source<'_>],
+    zoom_from_s: f64,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let mut written = Vec::new();
+    for (f, fig) in FIGURES.iter().enumerate() {
+        let Some((panels, shown)) = panels_of(f, sources, zoom_from_s) else {
+            continue;
+        };
+        let legend: Vec<LegendEntry> = shown
+            .iter()
+            .map(|&i| LegendEntry {
+                label: sources[i].label.clone(),
+                color: controller_color(sources[i].kind),
+            })
+            .collect();
+        let path = dir.join(format!("{prefix}{}", fig.file));
+        draw(
+            &path,
+            &format!("{} - {subtitle}", fig.title),
+            &legend,
+            &panels,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// Draw every figure for `runs` (overlaid) into `dir`, file names prefixed by `prefix`; zoomed
+/// panels cover `zoom_from_s` (the steady-state window) to the end. Returns the files written.
 pub fn draw_all(
     dir: &Path,
     prefix: &str,
     subtitle: &str,
     runs: &[Run<'_>],
+    zoom_from_s: f64,
 ) -> Result<Vec<PathBuf>, PlotError> {
-    let times: Vec<Vec<f64>> = runs.iter().map(|r| r.recording.times()).collect();
-    let mut written = Vec::new();
-    for fig in FIGURES {
-        let Some(panels) = panels_of(fig, runs, &times) else {
-            continue;
-        };
-        let path = dir.join(format!("{prefix}{}", fig.file));
-        draw(&path, &format!("{} - {subtitle}", fig.title), &panels)?;
-        written.push(path);
-    }
-    Ok(written)
+    let sources: Vec<Source<'_>> = runs
+        .iter()
+        .map(|r| Source {
+            label: r.label.clone(),
+            kind: r.kind,
+            uses_observer: r.figures.uses_observer,
+            columns: Box::new(move |ch| r.figures.env.columns(ch)),
+            all_zero: Box::new(move |ch| r.figures.env.all_zero(ch)),
+        })
+        .collect();
+    draw_sources(dir, prefix, subtitle, &sources, zoom_from_s)
+}
+
+/// Draw every figure for `groups`, each the spread of its runs (median line, 10-90 % band).
+pub fn draw_spread(
+    dir: &Path,
+    prefix: &str,
+    subtitle: &str,
+    groups: &[SpreadRun<'_>],
+    zoom_from_s: f64,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let sources: Vec<Source<'_>> = groups
+        .iter()
+        .map(|g| {
+            let envs: Vec<&Envelope> = g.runs.iter().map(|r| &r.env).collect();
+            let envs2 = envs.clone();
+            Source {
+                label: g.label.clone(),
+                kind: g.kind,
+                uses_observer: g.runs.iter().any(|r| r.uses_observer),
+                columns: Box::new(move |ch| spread(&envs, ch)),
+                all_zero: Box::new(move |ch| envs2.iter().all(|e| e.all_zero(ch))),
+            }
+        })
+        .collect();
+    draw_sources(dir, prefix, subtitle, &sources, zoom_from_s)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn spec(file: &str) -> &'static FigureSpec {
-        FIGURES.iter().find(|f| f.file == file).expect("a figure")
-    }
-
-    /// Two runs: "smc" never estimates (d_hat 0) and has no drag; "chadc" estimates and has drag.
-    fn recordings() -> (Recording, Recording) {
-        let mut smc = Recording::default();
-        let mut chadc = Recording::default();
-        for k in 0..10 {
-            let mut s = Snapshot {
-                time: crate::time::SimTime::from_secs_f64(k as f64 * 0.01),
+    fn sink(f: impl Fn(u64, &mut Snapshot)) -> FigureSink {
+        let mut s = FigureSink::new(10_000);
+        for k in 0..100 {
+            let mut snap = Snapshot {
+                time: crate::time::SimTime(k * 10_000),
                 ..Snapshot::default()
             };
-            smc.push(&s);
-            s.diag.d_hat[0] = 0.5;
-            s.drag_n.x = -1.0;
-            chadc.push(&s);
+            f(k, &mut snap);
+            s.step(&snap).unwrap();
         }
-        (smc, chadc)
+        s
+    }
+
+    fn source<'a>(label: &str, kind: ControllerKind, s: &'a FigureSink) -> Source<'a> {
+        Source {
+            label: label.into(),
+            kind,
+            uses_observer: s.uses_observer,
+            columns: Box::new(move |ch| s.env.columns(ch)),
+            all_zero: Box::new(move |ch| s.env.all_zero(ch)),
+        }
+    }
+
+    fn fig(file: &str) -> usize {
+        FIGURES
+            .iter()
+            .position(|f| f.file == file)
+            .expect("a figure")
     }
 
     #[test]
-    fn observer_figures_leave_out_laws_without_an_observer_and_keep_each_run_s_colour() {
-        let (smc, chadc) = recordings();
-        let runs = [
-            Run {
-                label: "SMC".into(),
-                recording: &smc,
-            },
-            Run {
-                label: "CHADC sat".into(),
-                recording: &chadc,
-            },
+    fn observer_figures_leave_out_laws_without_an_observer_and_colours_follow_the_controller() {
+        // "smc" never estimates (d_hat 0) and has no drag; "chadc" estimates and has drag.
+        let smc = sink(|_, _| {});
+        let chadc = sink(|_, s| {
+            s.diag.d_hat[0] = 0.5;
+            s.drag_n.x = -1.0;
+        });
+        let sources = [
+            source("SMC", ControllerKind::Smc, &smc),
+            source("CHADC sat", ControllerKind::ChadcSat, &chadc),
         ];
-        let times: Vec<Vec<f64>> = runs.iter().map(|r| r.recording.times()).collect();
-        let p = panels_of(spec("observer_error_forces.png"), &runs, &times).expect("drawn");
-        let shown: Vec<_> = p[0]
-            .series
-            .iter()
-            .map(|s| (s.label.as_str(), s.color))
-            .collect();
-        assert_eq!(shown, [("CHADC sat", 1)]);
-        let p = panels_of(spec("position_error.png"), &runs, &times);
-        assert!(p.is_none(), "every position error is zero: nothing to draw");
-        let p = panels_of(spec("drag_disturbance.png"), &runs, &times).expect("drawn");
-        assert_eq!(p[0].series.len(), 2, "both runs, one with zero drag");
-        // A disturbance no run has is not drawn at all.
-        let only_smc = &runs[..1];
-        assert!(panels_of(spec("drag_disturbance.png"), only_smc, &times[..1]).is_none());
-        assert!(panels_of(spec("observer_error_forces.png"), only_smc, &times[..1]).is_none());
+        let (p, shown) = panels_of(fig("observer_error_forces.png"), &sources, 0.0).expect("drawn");
+        assert_eq!(shown, [1]);
+        assert_eq!(p[0].traces.len(), 1);
+        assert_eq!(
+            p[0].traces[0].color,
+            controller_color(ControllerKind::ChadcSat)
+        );
+        assert!(
+            panels_of(fig("position_error.png"), &sources, 0.0).is_none(),
+            "all zero"
+        );
+        let (p, _) = panels_of(fig("drag_disturbance.png"), &sources, 0.0).expect("drawn");
+        assert_eq!(p[0].traces.len(), 2, "both runs, one with zero drag");
+        assert!(panels_of(fig("drag_disturbance.png"), &sources[..1], 0.0).is_none());
+        assert!(panels_of(fig("observer_error_forces.png"), &sources[..1], 0.0).is_none());
+    }
+
+    #[test]
+    fn a_curve_a_hundred_times_smaller_gets_a_zoomed_panel_of_the_window() {
+        let big = sink(|k, s| s.state.pos_m.x = if k > 50 { 0.5 } else { 0.0 });
+        let small = sink(|k, s| s.state.pos_m.x = if k > 50 { 0.001 } else { 0.0 });
+        let sources = [
+            source("DOFL", ControllerKind::Dofl, &big),
+            source("CHADC sat", ControllerKind::ChadcSat, &small),
+        ];
+        let (p, _) = panels_of(fig("position_error.png"), &sources, 0.3).expect("drawn");
+        // e_x, its zoom (CHADC only, from 0.3 s), then e_y and e_z (all zero: no zoom).
+        assert_eq!(
+            p.len(),
+            4,
+            "{:?}",
+            p.iter().map(|p| &p.y_label).collect::<Vec<_>>()
+        );
+        assert_eq!(p[1].y_label, "e_x (m), zoom");
+        assert_eq!(p[1].traces.len(), 1);
+        assert_eq!(p[1].traces[0].label, "CHADC sat");
+        assert_eq!(p[1].x_range_s.map(|r| r.0), Some(0.3));
     }
 }

@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use crate::config::Resolved;
 use crate::runner::batch::{BatchResult, Metrics};
 use crate::runner::mission_batch::MissionReport;
 
@@ -12,6 +13,12 @@ pub struct Summary {
     pub format_version: u32,
     pub scenario: String,
     pub scenario_file: Option<String>,
+    /// The resolved scenario written beside this summary (every field, overrides applied), and
+    /// the SHA-256 of that file.
+    pub scenario_resolved: Option<String>,
+    pub scenario_sha256: String,
+    /// The `--set` overrides applied to the scenario file, in order.
+    pub overrides: Vec<String>,
     pub controller: String,
     pub seed: u64,
     pub turbulence_seed: Option<u64>,
@@ -25,16 +32,27 @@ pub struct Summary {
     /// A flight plan's per-leg tracking, when the scenario flies one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mission: Option<MissionReport>,
+    /// Peak resident memory of the process so far (bytes; Linux only, else null).
+    pub peak_rss_bytes: Option<u64>,
     pub crate_version: &'static str,
 }
 
 impl Summary {
-    /// Summarise a batch result.
-    pub fn of(r: &BatchResult) -> Self {
+    /// Summarise a batch result run from the `resolved` scenario (written to the file named
+    /// `resolved_file`, if any) with `overrides`.
+    pub fn of(
+        r: &BatchResult,
+        resolved: &Resolved,
+        resolved_file: Option<&str>,
+        overrides: &[String],
+    ) -> Self {
         Summary {
             format_version: 1,
             scenario: r.scenario.run.name.clone(),
             scenario_file: r.scenario.source.as_ref().map(|p| p.display().to_string()),
+            scenario_resolved: resolved_file.map(String::from),
+            scenario_sha256: resolved.sha256.clone(),
+            overrides: overrides.to_vec(),
             controller: r.controller.name().to_string(),
             seed: r.seed,
             turbulence_seed: r
@@ -49,7 +67,16 @@ impl Summary {
             realtime_factor: r.realtime_factor(),
             metrics: r.metrics,
             mission: None,
+            peak_rss_bytes: peak_rss_bytes(),
             crate_version: env!("CARGO_PKG_VERSION"),
         }
     }
+}
+
+/// The process's peak resident set size (`VmHWM`), on Linux.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

@@ -1,5 +1,7 @@
-//! Headless batch runs: a scenario flown as fast as the machine allows, recorded at a chosen
-//! rate, with the paper's steady-state metric (docs/design.md 2.12).
+//! Headless batch runs: a scenario flown as fast as the machine allows, with the paper's
+//! steady-state metric (docs/design.md 2.12). Every step's snapshot goes to a [`StepSink`] as it
+//! is produced (a CSV or Parquet writer, figure envelopes), so memory stays bounded at any
+//! duration; a [`Recording`] in memory is kept only when asked for (`record_rate_hz`).
 
 use std::time::Instant;
 
@@ -9,6 +11,62 @@ use crate::report::Recording;
 use crate::sim::{Drive, Sim, Snapshot};
 use crate::time::SimTime;
 
+/// Takes every step's snapshot of a headless run, in time order, as it is produced.
+pub trait StepSink {
+    /// One step.
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()>;
+    /// The run has ended (flush what is buffered).
+    fn finish(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// No sink.
+impl StepSink for () {
+    fn step(&mut self, _: &Snapshot) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl<T: StepSink + ?Sized> StepSink for &mut T {
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
+        (**self).step(snap)
+    }
+    fn finish(&mut self) -> std::io::Result<()> {
+        (**self).finish()
+    }
+}
+
+impl<T: StepSink> StepSink for Option<T> {
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
+        self.as_mut().map_or(Ok(()), |s| s.step(snap))
+    }
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.as_mut().map_or(Ok(()), |s| s.finish())
+    }
+}
+
+impl<A: StepSink, B: StepSink> StepSink for (A, B) {
+    fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
+        self.0.step(snap)?;
+        self.1.step(snap)
+    }
+    fn finish(&mut self) -> std::io::Result<()> {
+        self.0.finish()?;
+        self.1.finish()
+    }
+}
+
+/// Why a headless run could not run to its end.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A sink could not write (the message names the file).
+    #[error("{0}")]
+    Sink(std::io::Error),
+}
+
 /// Options of one headless run.
 #[derive(Debug, Clone)]
 pub struct BatchOptions {
@@ -16,7 +74,8 @@ pub struct BatchOptions {
     pub controller: Option<ControllerKind>,
     /// Override the scenario's seed (the turbulence's too, unless the file fixes it).
     pub seed: Option<u64>,
-    /// Recording rate (Hz); 0 records nothing.
+    /// Rate (Hz) of the in-memory [`Recording`] in the result; 0 keeps none (a [`StepSink`]
+    /// sees every step either way).
     pub record_rate_hz: f64,
 }
 
@@ -130,6 +189,7 @@ pub struct BatchResult {
     /// Wall time of the simulation loop only (s).
     pub wall_s: f64,
     pub metrics: Metrics,
+    /// The rows kept in memory at `BatchOptions::record_rate_hz` (empty when it is 0).
     pub recording: Recording,
 }
 
@@ -167,8 +227,25 @@ pub fn prepare(scenario: &Scenario, opts: &BatchOptions) -> Scenario {
 pub fn run(
     scenario: &Scenario,
     opts: &BatchOptions,
-    mut progress: impl FnMut(f64),
+    progress: impl FnMut(f64),
 ) -> Result<BatchResult, ConfigError> {
+    run_with(scenario, opts, &mut (), progress).map_err(|e| match e {
+        RunError::Config(c) => c,
+        // The empty sink never fails.
+        RunError::Sink(io) => ConfigError::Invalid {
+            path: scenario.source.clone().unwrap_or_default(),
+            message: io.to_string(),
+        },
+    })
+}
+
+/// [`run`], giving every step's snapshot to `sink` as it is produced.
+pub fn run_with(
+    scenario: &Scenario,
+    opts: &BatchOptions,
+    mut sink: impl StepSink,
+    mut progress: impl FnMut(f64),
+) -> Result<BatchResult, RunError> {
     let s = prepare(scenario, opts);
     let mut sim = Sim::new(&s)?;
     let reference = *sim.snapshot();
@@ -186,6 +263,7 @@ pub fn run(
     for k in 0..steps {
         let snap = sim.tick(Drive::Closed(&reference));
         metrics.step(snap);
+        sink.step(snap).map_err(RunError::Sink)?;
         if record_every > 0 && k % record_every == 0 {
             recording.push(snap);
         }
@@ -197,6 +275,7 @@ pub fn run(
             break;
         }
     }
+    sink.finish().map_err(RunError::Sink)?;
     let wall_s = start.elapsed().as_secs_f64();
     progress(1.0);
     let m = metrics.finish();

@@ -13,7 +13,9 @@ use crate::autopilot::{CommandResult, FlightMode, LandedState, VehicleCommand};
 use crate::config::{ConfigError, Scenario};
 use crate::link::VehicleApi;
 use crate::report::Recording;
-use crate::runner::batch::{BatchOptions, BatchResult, MetricsAcc, prepare, record_every};
+use crate::runner::batch::{
+    BatchOptions, BatchResult, MetricsAcc, RunError, StepSink, prepare, record_every,
+};
 use crate::runner::vehicle::Vehicle;
 
 /// Tracking along one leg of the plan.
@@ -95,8 +97,22 @@ fn err(scenario: &Scenario, message: String) -> ConfigError {
 pub fn run(
     scenario: &Scenario,
     opts: &BatchOptions,
-    mut progress: impl FnMut(f64),
+    progress: impl FnMut(f64),
 ) -> Result<(BatchResult, MissionReport), ConfigError> {
+    run_with(scenario, opts, &mut (), progress).map_err(|e| match e {
+        RunError::Config(c) => c,
+        // The empty sink never fails.
+        RunError::Sink(io) => err(scenario, io.to_string()),
+    })
+}
+
+/// [`run`], giving every step's snapshot to `sink` as it is produced.
+pub fn run_with(
+    scenario: &Scenario,
+    opts: &BatchOptions,
+    mut sink: impl StepSink,
+    mut progress: impl FnMut(f64),
+) -> Result<(BatchResult, MissionReport), RunError> {
     let s = prepare(scenario, opts);
     let path = s
         .mission_path()
@@ -119,7 +135,7 @@ pub fn run(
     ] {
         let o = v.command(cmd);
         if o.result != CommandResult::Accepted {
-            return Err(err(&s, format!("{cmd:?} refused: {:?}", o.reason)));
+            return Err(err(&s, format!("{cmd:?} refused: {:?}", o.reason)).into());
         }
     }
     let dt = s.run.dt_s;
@@ -163,6 +179,7 @@ pub fn run(
                 _ => {}
             }
         }
+        sink.step(&snap).map_err(RunError::Sink)?;
         if record_every > 0 && k % record_every == 0 {
             recording.push(&snap);
         }
@@ -183,6 +200,7 @@ pub fn run(
             break;
         }
     }
+    sink.finish().map_err(RunError::Sink)?;
     let wall_s = start.elapsed().as_secs_f64();
     progress(1.0);
     if !report.completed && leg.n > 0 {

@@ -249,7 +249,8 @@ impl Vehicle {
     /// The scenario's gusts and failures, from now.
     fn start_schedule(&mut self) {
         if let Some(w) = self.pending_wind.take() {
-            let _ = self.sim.schedule_wind(Vector3::from(w.mean_mps), &w.gust);
+            let (wind0, gusts) = w.scaled();
+            let _ = self.sim.schedule_wind(wind0, &gusts);
             if let Ok(f) = FailureSchedule::new(&self.pending_failures) {
                 self.sim.schedule_failures(f);
             }
