@@ -268,7 +268,7 @@ impl Scenario {
                 .map_err(|e| invalid(format!("{}: {e}", o.origin)))?;
         }
         let mut s: Scenario = toml::Value::Table(table).try_into().map_err(|e| {
-            let message = e.to_string().trim_end().to_string();
+            let message = e.to_string().trim_end().replace('\n', " ");
             // Blame the override whose key the message names, else list them all.
             let named: Vec<&Override> = sets
                 .iter()
@@ -581,6 +581,72 @@ mod tests {
         assert!(
             err.contains("missing field"),
             "partial gain tables are refused: {err}"
+        );
+    }
+
+    /// The resolved form is the scenario: read back, it is equal field for field, and its hash
+    /// is the hash of the text.
+    #[test]
+    fn a_resolved_scenario_reads_back_as_the_same_scenario() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("mission");
+        for f in [
+            "paper/scenario1.toml",
+            "paper/scenario1-no-turbulence.toml",
+            "paper/scenario2.toml",
+            "square-gusts.toml",
+        ] {
+            let s = Scenario::load(&root.join(f)).unwrap_or_else(|e| panic!("{e}"));
+            let r = s.resolved().unwrap();
+            assert_eq!(r.sha256, sha256_hex(r.text.as_bytes()));
+            let mut back = Scenario::parse(&r.text, Path::new("resolved.toml")).unwrap();
+            back.source = s.source.clone();
+            if let (Some(m), Some(p)) = (back.mission.as_mut(), s.mission_path()) {
+                assert!(m.file.is_absolute(), "{f}: {:?}", m.file);
+                assert_eq!(
+                    std::fs::canonicalize(&m.file).unwrap(),
+                    std::fs::canonicalize(p).unwrap()
+                );
+                m.file = s.mission.as_ref().unwrap().file.clone();
+            }
+            assert_eq!(back, s, "{f}");
+        }
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn overrides_set_fields_and_are_blamed_for_what_they_break() {
+        let base = Scenario::parse("[run]\nname = \"x\"\n", Path::new("b.toml")).unwrap();
+        let o = |a: &str| Override::parse_cli(a).unwrap();
+        let s = base
+            .with_overrides(&[
+                o("controller.kind=smc"),
+                o("wind.gust[0].t1_s=1"),
+                o("wind.gust[0].t2_s=2"),
+                o("wind.gust[0].x_mps=-3"),
+                o("wind.scale=2"),
+            ])
+            .unwrap();
+        assert_eq!(s.controller.kind, crate::control::ControllerKind::Smc);
+        assert_eq!(s.wind.gust[0].x_mps, Some(-3.0));
+        assert_eq!(s.wind.scaled().1[0].x_mps, Some(-6.0));
+        let e = base
+            .with_overrides(&[o("run.duration_s=5"), o("run.steady_state_from_s=9")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("in [run], set by --set run.steady_state_from_s=9"),
+            "{e}"
+        );
+        let e = base
+            .with_overrides(&[o("drag.enabled=maybe")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--set drag.enabled=maybe") && e.contains("bool"),
+            "{e}"
         );
     }
 

@@ -32,8 +32,6 @@ pub struct Summary {
     /// A flight plan's per-leg tracking, when the scenario flies one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mission: Option<MissionReport>,
-    /// Peak resident memory of the process so far (bytes; Linux only, else null).
-    pub peak_rss_bytes: Option<u64>,
     pub crate_version: &'static str,
 }
 
@@ -67,16 +65,7 @@ impl Summary {
             realtime_factor: r.realtime_factor(),
             metrics: r.metrics,
             mission: None,
-            peak_rss_bytes: peak_rss_bytes(),
             crate_version: env!("CARGO_PKG_VERSION"),
         }
     }
-}
-
-/// The process's peak resident set size (`VmHWM`), on Linux.
-pub fn peak_rss_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }
