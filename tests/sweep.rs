@@ -282,3 +282,91 @@ fn a_bad_spec_or_override_names_the_file_line_and_field() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("K/N"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The shell command of a Job manifest's container: the folded `args` block after `- >-`.
+fn job_command(manifest: &str) -> String {
+    let lines: Vec<&str> = manifest.lines().collect();
+    let start = lines.iter().position(|l| l.trim() == "- >-").unwrap() + 1;
+    let indent = lines[start].len() - lines[start].trim_start().len();
+    lines[start..]
+        .iter()
+        .take_while(|l| l.len() - l.trim_start().len() >= indent && !l.trim().is_empty())
+        .map(|l| l.trim())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The shipped cluster files run the shards as their schedulers would start them (the
+/// environment each sets), and their outputs merge into the whole sweep.
+#[test]
+fn the_slurm_array_and_the_kubernetes_indexed_job_run_shards_that_merge() {
+    let d = tmpdir("deploy");
+    let spec = spec(&d);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let exe = env!("CARGO_BIN_EXE_chadc-sitl");
+    // Slurm: array task K of 1-2.
+    let slurm_out = d.join("slurm");
+    for k in 1..=2 {
+        let o = Command::new("bash")
+            .arg(root.join("tools/deploy/slurm/sweep.sbatch"))
+            .arg(&spec)
+            .arg(&slurm_out)
+            .env("CHADC_SITL", exe)
+            .env("SLURM_ARRAY_TASK_ID", k.to_string())
+            .env("SLURM_ARRAY_TASK_COUNT", "2")
+            .env("SLURM_ARRAY_TASK_MIN", "1")
+            .env("SLURM_ARRAY_TASK_MAX", "2")
+            .env("SLURM_CPUS_PER_TASK", "1")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = Command::new("bash")
+        .arg(root.join("tools/deploy/slurm/sweep.sbatch"))
+        .arg(&spec)
+        .arg(&slurm_out)
+        .env("CHADC_SITL", exe)
+        .env("SLURM_ARRAY_TASK_ID", "3")
+        .env("SLURM_ARRAY_TASK_COUNT", "2")
+        .env("SLURM_ARRAY_TASK_MIN", "3")
+        .env("SLURM_ARRAY_TASK_MAX", "4")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "an array not 1-N is refused");
+    // Kubernetes: pods of index 0 and 1 with SHARDS = 2, then the merge Job.
+    let k8s = d.join("k8s");
+    std::fs::create_dir_all(&k8s).unwrap();
+    let shell = |manifest: &str, index: Option<usize>| {
+        let text = std::fs::read_to_string(root.join("tools/deploy/k8s").join(manifest)).unwrap();
+        assert!(text.contains("completionMode: Indexed") || index.is_none());
+        let cmd = job_command(&text)
+            .replace("chadc-sitl", exe)
+            .replace("/results", k8s.to_str().unwrap());
+        let mut c = Command::new("sh");
+        c.args(["-c", &cmd]).env("SHARDS", "2").env("SPEC", &spec);
+        if let Some(i) = index {
+            c.env("JOB_COMPLETION_INDEX", i.to_string());
+        }
+        let o = c.output().unwrap();
+        assert!(
+            o.status.success(),
+            "{cmd}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    shell("sweep-job.yaml", Some(0));
+    shell("sweep-job.yaml", Some(1));
+    shell("sweep-merge-job.yaml", None);
+    let mut merge = bin();
+    merge
+        .args(["sweep", "merge"])
+        .arg(slurm_out.join("shard-1-of-2"))
+        .arg(slurm_out.join("shard-2-of-2"))
+        .arg("--out")
+        .arg(d.join("slurm-merged"));
+    assert!(merge.output().unwrap().status.success());
+    let a = rows_without_wall(&d.join("slurm-merged"));
+    assert_eq!(a.len(), 17);
+    assert_eq!(a, rows_without_wall(&k8s.join("merged")));
+    let _ = std::fs::remove_dir_all(&d);
+}
