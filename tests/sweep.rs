@@ -370,3 +370,33 @@ fn the_slurm_array_and_the_kubernetes_indexed_job_run_shards_that_merge() {
     assert_eq!(a, rows_without_wall(&k8s.join("merged")));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `--keep-series` writes each run's time series as Parquet, as the run goes.
+#[test]
+fn keep_series_writes_one_parquet_time_series_per_run() {
+    let d = tmpdir("series");
+    let spec = spec(&d);
+    let out = d.join("out");
+    run(&[
+        "sweep",
+        spec.to_str().unwrap(),
+        "--shard",
+        "3/8",
+        "--keep-series",
+        "--rate",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let mut files: Vec<String> = std::fs::read_dir(out.join("series"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(files, ["run-000002.parquet", "run-000010.parquet"]);
+    let (names, rows) = read_parquet(&out.join("series/run-000010.parquet")).unwrap();
+    assert_eq!(&names[..4], ["t_us", "x", "y", "z"]);
+    assert_eq!(rows.len(), 200, "20 s at 10 rows/s");
+    assert_eq!(rows[1][0], Cell::Int(100_000));
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -401,6 +401,23 @@ impl Spec {
                 )));
             }
         }
+        for o in &sets {
+            let k = o.key.to_string();
+            let by_axis = (k == "run.seed" && seeds.is_some())
+                || (k == "controller.kind"
+                    && (!controllers.is_empty() || cases.iter().any(|c| c.sets_controller)));
+            let by_case = cases.iter().find(|c| c.sets.iter().any(|s| s.key == o.key));
+            if by_axis || by_case.is_some() {
+                return Err(invalid(format!(
+                    "{}: '{k}' is also varied by the sweep ({}); it can be only one",
+                    o.origin,
+                    by_case.map_or("`seeds` / `controllers`".to_string(), |c| format!(
+                        "case '{}'",
+                        c.name
+                    ))
+                )));
+            }
+        }
         if !controllers.is_empty() && cases.iter().any(|c| c.sets_controller) {
             return Err(invalid(
                 "cases fix the controller and `controllers` lists them too: use one of the two"
@@ -669,6 +686,12 @@ mod tests {
             "{base}[set]\nrun.seed = 2\n[grid]\nrun.seed = [1, 2]\n"
         ));
         assert!(m.contains("only one"), "{m}");
+        let m = e(&format!("{base}seeds = [1, 2]\n[set]\nrun.seed = 2\n"));
+        assert!(m.contains("line 4, [set]") && m.contains("only one"), "{m}");
+        let m = e(&format!(
+            "{base}[set]\n\"controller.chadc.k_p\" = 2.0\n[[case]]\n\"controller.chadc.k_p\" = 3.0\n"
+        ));
+        assert!(m.contains("case 'k_p=3'"), "{m}");
         let m = e("scenarios = []\n");
         assert!(m.contains("non-empty list"), "{m}");
         let m = e(&format!("{base}[grid]\nwind.scale = 2.0\n"));
