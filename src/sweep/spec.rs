@@ -564,11 +564,7 @@ impl Spec {
 
 /// Every controller's name, for messages.
 pub fn controller_names() -> String {
-    ControllerKind::ALL
-        .iter()
-        .map(|k| k.name())
-        .collect::<Vec<_>>()
-        .join(", ")
+    ControllerKind::names_in_prose()
 }
 
 /// A case's name from what it sets: `chadc-sat k_ps=40`.
