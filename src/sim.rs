@@ -610,7 +610,8 @@ mod tests {
     /// An attitude gain change re-makes the attitude law; other gains leave it alone.
     #[test]
     fn an_attitude_gain_change_reaches_the_attitude_law() {
-        let s = Scenario::parse("", Path::new("a.toml")).unwrap();
+        // The defaults (an empty scenario file is refused, so not parsed from "").
+        let s = Scenario::default();
         let mut sim = Sim::new(&s).unwrap();
         let mut cfg = *sim.controller_config();
         cfg.dofl.k_p = 3.0;
