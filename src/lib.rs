@@ -32,7 +32,8 @@
 //!   parameters, the mission protocol, telemetry streams, the tlog format.
 //! - [`runner`]: the live vehicle (the sans-IO [`runner::station`] and its sockets and pacing in
 //!   [`runner::live`]) and headless batch runs.
-//! - [`report`]: CSV, summary JSON, figures.
+//! - [`report`]: the streamed CSV, summary JSON, min/max envelopes and figures, the `sim` output.
+//! - [`sweep`]: Monte Carlo and parameter sweeps on every core, shards and merge.
 //! - [`paper`], [`bench`]: the `paper` and `bench` commands.
 //!
 //! # Frames and units
