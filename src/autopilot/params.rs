@@ -54,9 +54,113 @@ pub struct ParamDef {
     pub unit: &'static str,
     /// Refused at run time (set on the command line instead).
     pub read_only: bool,
-    /// One-line description, for the README table.
+    /// One-line description, for the README table and the ground station's short text.
     pub description: &'static str,
+    /// Parameter group shown by ground stations ("" = from the name's prefix, see
+    /// [`ParamDef::group`]).
+    pub group: &'static str,
+    /// Longer explanation (options, what a value does); "" when the short one says it all.
+    pub long_description: &'static str,
+    /// Decimal places a ground station shows (`None` = from the default and minimum).
+    pub decimals: Option<u8>,
+    /// A change takes effect only after a restart (PX4's `@reboot_required`).
+    pub reboot_required: bool,
+    /// Kept for PX4 compatibility (clients set it and read it back) but the vehicle does not
+    /// act on it yet.
+    pub stored_only: bool,
 }
+
+impl ParamDef {
+    /// The fields a row does not give.
+    const ROW: ParamDef = ParamDef {
+        name: "",
+        kind: ParamKind::Real,
+        default: 0.0,
+        min: 0.0,
+        max: 0.0,
+        unit: "",
+        read_only: false,
+        description: "",
+        group: "",
+        long_description: "",
+        decimals: None,
+        reboot_required: false,
+        stored_only: false,
+    };
+
+    /// The group: the row's own, else PX4's group for the name's prefix.
+    pub fn group(&self) -> &'static str {
+        if !self.group.is_empty() {
+            return self.group;
+        }
+        GROUPS
+            .iter()
+            .find(|(prefix, _)| self.name.starts_with(prefix))
+            .map(|(_, g)| *g)
+            .unwrap_or("Miscellaneous")
+    }
+
+    /// Decimal places: the row's own, else 0 for an INT32 and, for a REAL32, the places its
+    /// default and minimum need (at least 1, at most 6).
+    pub fn decimals(&self) -> u8 {
+        if let Some(d) = self.decimals {
+            return d;
+        }
+        if self.kind == ParamKind::Int {
+            return 0;
+        }
+        let places = |v: f64| {
+            (0u8..=6)
+                .find(|&d| {
+                    let s = 10f64.powi(i32::from(d));
+                    ((v * s).round() - v * s).abs() < 1e-6
+                })
+                .unwrap_or(6)
+        };
+        places(self.default).max(places(self.min)).max(1)
+    }
+
+    /// The long description with the "not acted on" note of a stored-only row.
+    pub fn full_description(&self) -> String {
+        let mut s = String::from(self.long_description);
+        if self.stored_only {
+            if !s.is_empty() {
+                s.push(' ');
+            }
+            s.push_str(STORED_ONLY_NOTE);
+        }
+        s
+    }
+}
+
+/// What a stored-only row says about itself.
+pub const STORED_ONLY_NOTE: &str = "Stored for PX4 compatibility: clients can set and read it, but this vehicle does not act on it yet.";
+
+/// PX4's parameter groups by name prefix (longest prefixes first where they overlap).
+const GROUPS: &[(&str, &str)] = &[
+    ("CTL_", "CHADC control"),
+    ("DOFL_", "DOFL control"),
+    ("SIM_GPS", "Simulator"),
+    ("SIM_", "Simulator"),
+    ("SIH_", "Simulation In Hardware"),
+    ("MPC_", "Multicopter Position Control"),
+    ("MC_ACRO", "Multicopter Rate Control"),
+    ("MC_", "Multicopter Attitude Control"),
+    ("MIS_", "Mission"),
+    ("NAV_", "Mission"),
+    ("RTL_", "Return Mode"),
+    ("GF_", "Geofence"),
+    ("FLW_TGT_", "Follow target"),
+    ("COM_", "Commander"),
+    ("SYS_", "System"),
+    ("MAV_", "MAVLink"),
+    ("BAT", "Battery Calibration"),
+    ("MAN_", "Manual Control"),
+    ("EKF2_", "EKF2"),
+    ("SENS_", "Sensors"),
+    ("PWM_MAIN", "Actuator Outputs"),
+    ("CA_", "Geometry"),
+];
 
 /// Why a parameter write was refused.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -77,7 +181,7 @@ pub enum ParamError {
         max: f64,
     },
     /// The parameter cannot be changed while running.
-    #[error("{0} is read-only (set it on the command line)")]
+    #[error("{0} is read-only")]
     ReadOnly(&'static str),
     /// The value is in range but the vehicle refused it (e.g. gains that are not Hurwitz).
     #[error("{name}: {reason}")]
@@ -89,8 +193,11 @@ pub enum ParamError {
     },
 }
 
+/// Rows are `Variant => "NAME", Kind, default, min, max, "unit", read_only, "description"`,
+/// optionally followed by `, field = value` pairs for the metadata fields of [`ParamDef`]
+/// (`group`, `long_description`, `decimals`, `reboot_required`, `stored_only`).
 macro_rules! param_table {
-    ($( $variant:ident => $name:literal, $kind:ident, $default:expr, $min:expr, $max:expr, $unit:literal, $ro:literal, $desc:expr; )*) => {
+    ($( $variant:ident => $name:literal, $kind:ident, $default:expr, $min:expr, $max:expr, $unit:literal, $ro:literal, $desc:expr $(, $field:ident = $value:expr)* ; )*) => {
         /// Typed handle of every parameter; the discriminant is the wire `param_index`.
         #[derive(Debug, Clone, Copy, PartialEq, Eq)]
         #[repr(usize)]
@@ -98,7 +205,7 @@ macro_rules! param_table {
 
         /// Every parameter row, in `param_index` order.
         pub const PARAM_DEFS: &[ParamDef] = &[
-            $( ParamDef { name: $name, kind: ParamKind::$kind, default: $default as f64, min: $min as f64, max: $max as f64, unit: $unit, read_only: $ro, description: $desc } ),*
+            $( ParamDef { name: $name, kind: ParamKind::$kind, default: $default as f64, min: $min as f64, max: $max as f64, unit: $unit, read_only: $ro, description: $desc, $( $field: $value, )* ..ParamDef::ROW } ),*
         ];
 
         impl Param {
@@ -207,6 +314,88 @@ param_table! {
     SimGpsNoiseH => "SIM_GPS_NOISE_H", Real, 0.5, 0.0, 100.0, "m", false, "GPS horizontal position white noise, 1 sigma per axis (ours)";
     SimGpsNoiseV => "SIM_GPS_NOISE_V", Real, 0.8, 0.0, 100.0, "m", false, "GPS vertical position white noise, 1 sigma (ours)";
     SimGpsNoiseS => "SIM_GPS_NOISE_S", Real, 0.05, 0.0, 10.0, "m/s", false, "GPS velocity white noise, 1 sigma per axis (ours)";
+    // PX4 names that MAVSDK, QGroundControl and PX4's own test suite set or read, with PX4's
+    // types and defaults (PX4 SITL's start-up values where they differ).
+    ComRcLossT => "COM_RC_LOSS_T", Real, 0.5, 0.0, 35.0, "s", false, "Manual control loss timeout", stored_only = true;
+    ComRcInMode => "COM_RC_IN_MODE", Int, 1, 0, 8, "", false, "Manual control input source (PX4 SITL starts with 1)", long_description = "0 RC only, 1 MAVLink only, 2 RC or MAVLink with fallback, 3 RC or MAVLink (keep the first), 4 disabled; 5-8 priority variants.", stored_only = true;
+    NavRclAct => "NAV_RCL_ACT", Int, 2, 1, 7, "", false, "Failsafe action on manual control loss", long_description = "1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm, 7 Hold without a failsafe.", stored_only = true;
+    ComRclExcept => "COM_RCL_EXCEPT", Int, 0, 0, 31, "", false, "Modes in which manual control loss is ignored (bitmask)", long_description = "Bit 0 Mission, bit 1 Hold and the other auto modes, bit 2 Offboard, bit 3 external modes, bit 4 Altitude Cruise.", stored_only = true;
+    ComDlLossT => "COM_DL_LOSS_T", Int, 10, 5, 300, "s", false, "Data link loss timeout (no GCS heartbeat for this long)", stored_only = true;
+    NavDllAct => "NAV_DLL_ACT", Int, 0, 0, 6, "", false, "Failsafe action on data link loss", long_description = "0 Disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.", stored_only = true;
+    ComDllExcept => "COM_DLL_EXCEPT", Int, 0, 0, 31, "", false, "Modes in which data link loss is ignored (bitmask, bits as COM_RCL_EXCEPT)", stored_only = true;
+    ComOblRcAct => "COM_OBL_RC_ACT", Int, 0, 0, 7, "", false, "Failsafe action on offboard loss with manual control", long_description = "0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm. Offboard loss without manual control makes this vehicle hold (COM_OF_LOSS_T).", stored_only = true;
+    ComFailActT => "COM_FAIL_ACT_T", Real, 5.0, 0.0, 25.0, "s", false, "Delay in Hold before a failsafe action", stored_only = true;
+    ComPosFsEph => "COM_POS_FS_EPH", Real, 5.0, -1.0, 400.0, "m", false, "Horizontal position accuracy above which the position is invalid (-1: never)", stored_only = true;
+    ComVelFsEvh => "COM_VEL_FS_EVH", Real, 1.0, 0.0, 100.0, "m/s", false, "Horizontal velocity accuracy above which the velocity is invalid", stored_only = true;
+    ComLowBatAct => "COM_LOW_BAT_ACT", Int, 3, 0, 3, "", false, "Battery failsafe action (PX4 SITL starts with 3)", long_description = "0 Warning, 2 Land, 3 Return at the critical level and land at the emergency level.", stored_only = true;
+    ComArmWoGps => "COM_ARM_WO_GPS", Int, 1, 0, 2, "", false, "Arming without a global position", long_description = "0 deny, 1 warn, 2 allow.", stored_only = true;
+    BatLowThr => "BAT_LOW_THR", Real, 0.15, 0.12, 0.5, "norm", false, "Battery level that counts as low", reboot_required = true, stored_only = true;
+    BatCritThr => "BAT_CRIT_THR", Real, 0.07, 0.05, 0.25, "norm", false, "Battery level that counts as critical", reboot_required = true, stored_only = true;
+    BatEmergenThr => "BAT_EMERGEN_THR", Real, 0.05, 0.03, 0.1, "norm", false, "Battery level that counts as an emergency", reboot_required = true, stored_only = true;
+    RtlDescendAlt => "RTL_DESCEND_ALT", Real, 10.0, 2.0, 100.0, "m", false, "Return: altitude above home to descend to before landing (PX4 SITL starts with 10)", stored_only = true;
+    RtlLandDelay => "RTL_LAND_DELAY", Real, 0.0, -1.0, 300.0, "s", false, "Return: hover time at RTL_DESCEND_ALT before landing (-1: forever)", stored_only = true;
+    RtlMinDist => "RTL_MIN_DIST", Real, 10.0, 0.5, 100.0, "m", false, "Return: closer to home than this, return at the current altitude", stored_only = true;
+    RtlConeAng => "RTL_CONE_ANG", Int, 45, 0, 90, "deg", false, "Return: half angle of the return altitude cone (0: always RTL_RETURN_ALT)", stored_only = true;
+    RtlType => "RTL_TYPE", Int, 0, 0, 6, "", false, "Return: destination and path", long_description = "0 closest of home and rally points, 1 mission landing or rally point, 2 along the mission path, 3 closest safe point, 4 mission path to the closest of mission landing and home, 5 rally points only, 6 home if the battery allows, else the closest rally point.", stored_only = true;
+    RtlApprForce => "RTL_APPR_FORCE", Int, 0, 0, 1, "", false, "Return: land only at rally points with a defined approach", stored_only = true;
+    GfAction => "GF_ACTION", Int, 2, 0, 5, "", false, "Geofence breach action", long_description = "0 None, 1 Warning, 2 Hold, 3 Return, 4 Terminate, 5 Land.", stored_only = true;
+    GfSource => "GF_SOURCE", Int, 0, 0, 1, "", false, "Geofence position source: 0 estimate, 1 raw GPS", stored_only = true;
+    GfMaxHorDist => "GF_MAX_HOR_DIST", Real, 0.0, 0.0, 10000.0, "m", false, "Geofence: largest horizontal distance from home (0: off)", stored_only = true;
+    GfMaxVerDist => "GF_MAX_VER_DIST", Real, 0.0, 0.0, 10000.0, "m", false, "Geofence: largest height above home (0: off)", stored_only = true;
+    GfPredict => "GF_PREDICT", Int, 1, 0, 1, "", false, "Geofence: predict a breach from the braking distance", stored_only = true;
+    FlwTgtHt => "FLW_TGT_HT", Real, 8.0, 8.0, 100.0, "m", false, "Follow target: height above home (2D) or the target (3D)", stored_only = true;
+    FlwTgtDst => "FLW_TGT_DST", Real, 8.0, 1.0, 100.0, "m", false, "Follow target: horizontal distance to the target", stored_only = true;
+    FlwTgtFa => "FLW_TGT_FA", Real, 180.0, -180.0, 180.0, "deg", false, "Follow target: angle to the target's heading (0 in front, 90 right, 180 behind)", stored_only = true;
+    FlwTgtRs => "FLW_TGT_RS", Real, 0.1, 0.0, 1.0, "", false, "Follow target: responsiveness filter (0 fastest, 1 no update)", stored_only = true;
+    FlwTgtAltM => "FLW_TGT_ALT_M", Int, 0, 0, 2, "", false, "Follow target: altitude mode", long_description = "0 2D tracking at a fixed height above home, 1 2D tracking with terrain, 2 3D tracking of the target's altitude.", stored_only = true;
+    FlwTgtMaxVel => "FLW_TGT_MAX_VEL", Real, 5.0, 0.0, 20.0, "m/s", false, "Follow target: largest orbital speed when the follow angle changes", stored_only = true;
+    MpcXyP => "MPC_XY_P", Real, 0.95, 0.0, 2.0, "1/s", false, "Horizontal position proportional gain (this vehicle's position loop is CHADC's: CTL_*)", stored_only = true;
+    MpcXyTrajP => "MPC_XY_TRAJ_P", Real, 0.5, 0.1, 1.0, "", false, "Share of MPC_ACC_HOR used for the speed limit at waypoint corners", stored_only = true;
+    MpcXyErrMax => "MPC_XY_ERR_MAX", Real, 2.0, 0.1, 10.0, "m", false, "Tracking error above which the trajectory slows down", stored_only = true;
+    MpcZVAutoUp => "MPC_Z_V_AUTO_UP", Real, 3.0, 0.5, 8.0, "m/s", false, "Climb speed in auto modes", stored_only = true;
+    MpcZVAutoDn => "MPC_Z_V_AUTO_DN", Real, 1.5, 0.5, 4.0, "m/s", false, "Descent speed in auto modes", stored_only = true;
+    MpcYawMode => "MPC_YAW_MODE", Int, 0, 0, 4, "", false, "Heading in missions", long_description = "0 towards the waypoint, 1 towards home, 2 away from home, 3 along the trajectory, 4 towards the waypoint, yaw first.", stored_only = true;
+    MpcPosMode => "MPC_POS_MODE", Int, 4, 0, 4, "", false, "Position mode stick mapping: 0 direct velocity, 3 smoothed velocity, 4 acceleration based", stored_only = true;
+    MpcVelManual => "MPC_VEL_MANUAL", Real, 10.0, 3.0, 20.0, "m/s", false, "Largest horizontal speed in Position mode", stored_only = true;
+    MpcAccHorMax => "MPC_ACC_HOR_MAX", Real, 5.0, 2.0, 15.0, "m/s^2", false, "Largest horizontal acceleration in Position mode", stored_only = true;
+    MpcJerkMax => "MPC_JERK_MAX", Real, 8.0, 0.5, 500.0, "m/s^3", false, "Largest jerk in Position mode", stored_only = true;
+    MpcHoldMaxXy => "MPC_HOLD_MAX_XY", Real, 0.8, 0.0, 3.0, "m/s", false, "Below this stick speed the position is held", stored_only = true;
+    MpcManTiltMax => "MPC_MAN_TILT_MAX", Real, 35.0, 1.0, 70.0, "deg", false, "Tilt at full stick in Stabilized and Altitude", stored_only = true;
+    MpcManYMax => "MPC_MAN_Y_MAX", Real, 150.0, 0.0, 400.0, "deg/s", false, "Yaw rate at full stick", stored_only = true;
+    MpcManYTau => "MPC_MAN_Y_TAU", Real, 0.08, 0.0, 5.0, "s", false, "Yaw stick filter time constant", stored_only = true;
+    MpcManthrMin => "MPC_MANTHR_MIN", Real, 0.08, 0.0, 1.0, "norm", false, "Smallest collective thrust in Stabilized", stored_only = true;
+    MpcThrHover => "MPC_THR_HOVER", Real, 0.5, 0.1, 0.8, "norm", false, "Hover thrust (stick centre in Stabilized)", stored_only = true;
+    MpcThrCurve => "MPC_THR_CURVE", Int, 0, 0, 1, "", false, "Stabilized throttle curve: 0 rescaled to hover thrust, 1 linear", stored_only = true;
+    MpcThrMin => "MPC_THR_MIN", Real, 0.12, 0.05, 1.0, "norm", false, "Smallest thrust in controlled flight", stored_only = true;
+    MpcTiltmaxAir => "MPC_TILTMAX_AIR", Real, 45.0, 20.0, 89.0, "deg", false, "Largest tilt in position-controlled modes", stored_only = true;
+    ManDeadzone => "MAN_DEADZONE", Real, 0.1, 0.0, 1.0, "", false, "Stick deadzone in Altitude and Position", stored_only = true;
+    ManArmGesture => "MAN_ARM_GESTURE", Int, 1, 0, 1, "", false, "Arm and disarm with a stick gesture", stored_only = true;
+    ManKillGestT => "MAN_KILL_GEST_T", Real, -1.0, -1.0, 15.0, "s", false, "Kill gesture hold time (-1: off)", stored_only = true;
+    McManTiltTau => "MC_MAN_TILT_TAU", Real, 0.0, 0.0, 2.0, "s", false, "Tilt setpoint filter in manual modes", stored_only = true;
+    McAirmode => "MC_AIRMODE", Int, 0, 0, 2, "", false, "Airmode: 0 off, 1 roll and pitch, 2 roll, pitch and yaw", stored_only = true;
+    McAcroRMax => "MC_ACRO_R_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest roll rate", stored_only = true;
+    McAcroPMax => "MC_ACRO_P_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest pitch rate", stored_only = true;
+    McAcroYMax => "MC_ACRO_Y_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest yaw rate", stored_only = true;
+    NavAccRad => "NAV_ACC_RAD", Real, 2.0, 0.05, 200.0, "m", false, "Default waypoint acceptance radius (PX4 SITL starts with 2)", stored_only = true;
+    NavMcAltRad => "NAV_MC_ALT_RAD", Real, 0.8, 0.05, 200.0, "m", false, "Vertical waypoint acceptance radius", stored_only = true;
+    MisYawErr => "MIS_YAW_ERR", Real, 12.0, 0.0, 90.0, "deg", false, "Heading error accepted at a waypoint", stored_only = true;
+    MisDist1wp => "MIS_DIST_1WP", Real, 900.0, -1.0, 10000.0, "m", false, "Largest distance from home to the first waypoint (-1: no limit)", stored_only = true;
+    Ekf2HgtRef => "EKF2_HGT_REF", Int, 1, 0, 3, "", false, "Height reference: 0 barometer, 1 GNSS, 2 range sensor, 3 vision (flight uses the true state)", stored_only = true;
+    Ekf2GpsDelay => "EKF2_GPS_DELAY", Real, 110.0, 0.0, 300.0, "ms", false, "GPS measurement delay the estimator compensates", stored_only = true;
+    SensBarAutocal => "SENS_BAR_AUTOCAL", Int, 1, 0, 1, "", false, "Calibrate the barometer offset to GNSS altitude", stored_only = true;
+    SensEnGpssim => "SENS_EN_GPSSIM", Int, 1, 0, 1, "", false, "Simulated GPS on", reboot_required = true, stored_only = true;
+    SensEnBarosim => "SENS_EN_BAROSIM", Int, 1, 0, 1, "", false, "Simulated barometer on", reboot_required = true, stored_only = true;
+    SensEnMagsim => "SENS_EN_MAGSIM", Int, 1, 0, 1, "", false, "Simulated magnetometer on", reboot_required = true, stored_only = true;
+    PwmMainFunc1 => "PWM_MAIN_FUNC1", Int, 101, 0, 2000, "", false, "Output 1 function (101..112 motor 1..12, 201..208 servo 1..8, 301..306 actuator set 1..6)", stored_only = true;
+    PwmMainFunc2 => "PWM_MAIN_FUNC2", Int, 102, 0, 2000, "", false, "Output 2 function", stored_only = true;
+    PwmMainFunc3 => "PWM_MAIN_FUNC3", Int, 103, 0, 2000, "", false, "Output 3 function", stored_only = true;
+    PwmMainFunc4 => "PWM_MAIN_FUNC4", Int, 104, 0, 2000, "", false, "Output 4 function", stored_only = true;
+    PwmMainFunc5 => "PWM_MAIN_FUNC5", Int, 0, 0, 2000, "", false, "Output 5 function (0: disabled)", stored_only = true;
+    PwmMainFunc6 => "PWM_MAIN_FUNC6", Int, 0, 0, 2000, "", false, "Output 6 function", stored_only = true;
+    PwmMainFunc7 => "PWM_MAIN_FUNC7", Int, 0, 0, 2000, "", false, "Output 7 function", stored_only = true;
+    PwmMainFunc8 => "PWM_MAIN_FUNC8", Int, 0, 0, 2000, "", false, "Output 8 function", stored_only = true;
+    CaFailureMode => "CA_FAILURE_MODE", Int, 0, 0, 1, "", false, "Control allocation on a motor failure: 0 ignore, 1 remove the failed motor", stored_only = true;
+    SihTMax => "SIH_T_MAX", Real, 5.0, 0.0, 100.0, "N", false, "PX4 SIH's thrust per rotor (this plant's rotors are in the scenario)", stored_only = true;
 }
 
 impl Param {
@@ -245,10 +434,14 @@ impl Param {
     }
 }
 
-/// The live values; one slot per row, allocated once.
+/// The live values; one slot per row, allocated once. Every change made with [`ParamTable::set`]
+/// bumps a generation counter and stamps the row with it, so the links can broadcast what changed
+/// since they last looked (PX4 sends changed parameters on every link shortly after a change).
 #[derive(Debug, Clone)]
 pub struct ParamTable {
     values: Vec<ParamValue>,
+    changed_gen: Vec<u64>,
+    generation: u64,
 }
 
 impl Default for ParamTable {
@@ -264,7 +457,25 @@ impl ParamTable {
             .iter()
             .map(|d| to_kind(d.kind, d.default))
             .collect();
-        ParamTable { values }
+        ParamTable {
+            values,
+            changed_gen: vec![0; PARAM_DEFS.len()],
+            generation: 0,
+        }
+    }
+
+    /// The change counter: it grows by one with every value [`ParamTable::set`] changes.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The parameters changed after generation `since`, in index order.
+    pub fn changed_since(&self, since: u64) -> impl Iterator<Item = Param> + '_ {
+        self.changed_gen
+            .iter()
+            .zip(Param::ALL)
+            .filter(move |(g, _)| **g > since)
+            .map(|(_, p)| *p)
     }
 
     /// Number of parameters (constant).
@@ -311,11 +522,20 @@ impl ParamTable {
     }
 
     /// Write `value` (checked against the row, converted to its kind; a value equal to the
-    /// current one is accepted even for read-only rows). Returns the new value.
+    /// current one is accepted even for read-only rows, any other is refused as read-only before
+    /// its range is looked at). Returns the new value.
     pub fn set(&mut self, p: Param, value: f64) -> Result<ParamValue, ParamError> {
+        let d = p.def();
+        if d.read_only {
+            return match self.validate(p, value) {
+                Ok(v) if v == self.get(p) => Ok(v),
+                _ => Err(ParamError::ReadOnly(d.name)),
+            };
+        }
         let v = self.validate(p, value)?;
-        if p.def().read_only && v != self.get(p) {
-            return Err(ParamError::ReadOnly(p.def().name));
+        if v != self.get(p) {
+            self.generation += 1;
+            self.changed_gen[p.index()] = self.generation;
         }
         self.values[p.index()] = v;
         Ok(v)
@@ -344,10 +564,19 @@ pub fn markdown_table() -> String {
         } else {
             format!("{} .. {}", d.min, d.max)
         };
-        let ro = if d.read_only { " (read-only)" } else { "" };
+        let mut notes = String::new();
+        for (on, note) in [
+            (d.read_only, " (read-only)"),
+            (d.reboot_required, " (reboot required)"),
+            (d.stored_only, " (stored only)"),
+        ] {
+            if on {
+                notes.push_str(note);
+            }
+        }
         s.push_str(&format!(
             "| `{}` | {} | {} | {} | {} | {}{} |\n",
-            d.name, ty, d.default, range, d.unit, d.description, ro
+            d.name, ty, d.default, range, d.unit, d.description, notes
         ));
     }
     s
