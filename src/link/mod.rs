@@ -7,10 +7,13 @@
 //! vehicle only through [`VehicleApi`]. This folder is the only place that imports `mavlink`.
 
 pub mod codec;
+pub mod ftp;
+pub mod logs;
 pub mod mission;
 pub mod telemetry;
 pub mod tlog;
 
+use mavlink::Message as _;
 use mavlink::dialects::common::*;
 use mavlink::types::CharArray;
 use nalgebra::Vector3;
@@ -25,6 +28,7 @@ use crate::autopilot::{
     VehicleCommand,
 };
 use codec::{Body, Encoder, Frame, RawCommand};
+use logs::LogSource;
 use mission::{MissionProtocol, Peer, TransferState};
 pub use telemetry::{LinkKind, VehicleStatus};
 
@@ -34,6 +38,11 @@ pub const COMPONENT_ID: u8 = 1;
 const PARAMS_PER_POLL: usize = 2;
 /// A command identical to the sender's previous one within this time is a resend (µs).
 const DUPLICATE_WINDOW_US: u64 = 3_000_000;
+/// Changed parameters are sent on every link this long (vehicle time) after the change, as PX4
+/// does (5 ms after its parameter-update notification). MAVSDK's parameter subscriptions (the
+/// Failure plugin's SYS_FAILURE_EN) fire on this PARAM_VALUE: the immediate echo of a PARAM_SET is
+/// taken as the reply to the set and does not reach them.
+const PARAM_BROADCAST_DELAY_US: u64 = 5_000;
 
 /// MAV_CMD ids handled here.
 mod cmd {
@@ -46,6 +55,8 @@ mod cmd {
     pub const MISSION_START: u16 = 300;
     pub const DO_SET_MISSION_CURRENT: u16 = 224;
     pub const COMPONENT_ARM_DISARM: u16 = 400;
+    pub const GET_HOME_POSITION: u16 = 410;
+    pub const REQUEST_PROTOCOL_VERSION: u16 = 519;
     pub const INJECT_FAILURE: u16 = 420;
     pub const SET_MESSAGE_INTERVAL: u16 = 511;
     pub const REQUEST_MESSAGE: u16 = 512;
@@ -68,6 +79,22 @@ pub trait VehicleApi {
     fn mission_mut(&mut self) -> &mut MissionProtocol;
     /// Mission execution: current seq, run state, Mission mode active.
     fn mission_progress(&self) -> (u16, MissionRunState, bool);
+    /// The logs the log protocol serves (none by default).
+    fn logs(&mut self) -> Option<&mut dyn LogSource> {
+        None
+    }
+}
+
+/// The FTP server's view of the vehicle.
+struct FtpApi<'a>(&'a mut dyn VehicleApi);
+
+impl ftp::FtpVehicle for FtpApi<'_> {
+    fn params(&self) -> &ParamTable {
+        self.0.params()
+    }
+    fn set_param(&mut self, p: Param, value: f64) -> bool {
+        self.0.set_param(p, value).is_ok()
+    }
 }
 
 /// Mission messages every link sends: MISSION_CURRENT on a change, MISSION_ITEM_REACHED,
@@ -247,6 +274,16 @@ pub struct Link {
     upload_peer: Option<Peer>,
     /// `id` of the last chunked STATUSTEXT (0 = never; ids are nonzero).
     statustext_id: u16,
+    /// MAVLink FTP.
+    ftp: ftp::FtpServer,
+    ftp_replies: Vec<ftp::Reply>,
+    /// The log protocol.
+    logs: logs::LogServer,
+    log_scratch: Vec<MavMessage>,
+    /// The parameter generation this link has broadcast up to (`None` until the first poll).
+    params_seen: Option<u64>,
+    /// When the changes after `params_seen` go out.
+    params_broadcast_at: Option<u64>,
 }
 
 fn finite(v: f32) -> Option<f64> {
@@ -315,6 +352,12 @@ impl Link {
             mission_scratch: Vec::with_capacity(8),
             upload_peer: None,
             statustext_id: 0,
+            ftp: ftp::FtpServer::new(),
+            ftp_replies: Vec::with_capacity(8),
+            logs: logs::LogServer::new(),
+            log_scratch: Vec::with_capacity(16),
+            params_seen: None,
+            params_broadcast_at: None,
         }
     }
 
@@ -443,6 +486,100 @@ impl Link {
             }
             self.param_next = (end < table.len()).then_some(end);
         }
+        self.broadcast_changed_params(now_us, &*api, out);
+        self.ftp.poll(now_us, &mut self.ftp_replies);
+        self.send_ftp_replies(out);
+        if self.logs.busy() {
+            let mut msgs = std::mem::take(&mut self.log_scratch);
+            self.logs.poll(api.logs(), &mut msgs);
+            for m in msgs.drain(..) {
+                self.send(&m, out);
+            }
+            self.log_scratch = msgs;
+        }
+    }
+
+    /// PARAM_VALUE for every parameter changed since this link last looked, sent
+    /// [`PARAM_BROADCAST_DELAY_US`] after it noticed the change (whoever made it: a PARAM_SET on
+    /// any link, an FTP upload).
+    fn broadcast_changed_params(&mut self, now_us: u64, api: &dyn VehicleApi, out: &mut Outbox) {
+        let generation = api.params().generation();
+        let seen = *self.params_seen.get_or_insert(generation);
+        if generation == seen {
+            return;
+        }
+        let at = *self
+            .params_broadcast_at
+            .get_or_insert(now_us + PARAM_BROADCAST_DELAY_US);
+        if now_us < at {
+            return;
+        }
+        let table = api.params();
+        for p in table.changed_since(seen) {
+            self.send_param(p, table, out);
+        }
+        self.params_seen = Some(generation);
+        self.params_broadcast_at = None;
+    }
+
+    fn send_ftp_replies(&mut self, out: &mut Outbox) {
+        let mut replies = std::mem::take(&mut self.ftp_replies);
+        for r in replies.drain(..) {
+            let msg = MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: r.to.0,
+                target_component: r.to.1,
+                payload: r.payload,
+            });
+            self.send(&msg, out);
+        }
+        self.ftp_replies = replies;
+        let reports: Vec<ftp::UploadReport> = self.ftp.take_reports().collect();
+        for r in reports {
+            let text = if r.ok {
+                format!(
+                    "param.pck upload: {} parameters set, {} skipped (unknown, read-only or out of range)",
+                    r.applied, r.skipped
+                )
+            } else {
+                format!(
+                    "param.pck upload incomplete or malformed: {} parameters set before it stopped",
+                    r.applied
+                )
+            };
+            self.send_statustext(
+                if r.ok {
+                    Severity::Info
+                } else {
+                    Severity::Warning
+                },
+                &text,
+                out,
+            );
+        }
+    }
+
+    /// PARAM_ERROR to `to` (PX4 answers an unknown name this way; MAVSDK then fails at once
+    /// instead of retrying until its timeout).
+    fn send_param_error(
+        &mut self,
+        name: &str,
+        index: i16,
+        error: MavParamError,
+        to: (u8, u8),
+        out: &mut Outbox,
+    ) {
+        let mut id = [0u8; 16];
+        let n = name.len().min(16);
+        id[..n].copy_from_slice(&name.as_bytes()[..n]);
+        let msg = MavMessage::PARAM_ERROR(PARAM_ERROR_DATA {
+            param_index: index,
+            target_system: to.0,
+            target_component: to.1,
+            param_id: CharArray::new(id),
+            error,
+        });
+        self.send(&msg, out);
     }
 
     /// Handle one datagram received at `now_us` (vehicle time).
@@ -542,23 +679,42 @@ impl Link {
             MavMessage::PARAM_REQUEST_READ(d)
                 if self.for_us(d.target_system, d.target_component) =>
             {
+                let name = d.param_id.to_str().unwrap_or("");
                 let p = if d.param_index >= 0 {
                     Param::from_index(d.param_index as usize)
                 } else {
-                    Param::from_name(d.param_id.to_str().unwrap_or(""))
+                    Param::from_name(name)
                 };
-                if let Some(p) = p {
-                    self.send_param(p, api.params(), out);
+                match p {
+                    Some(p) => self.send_param(p, api.params(), out),
+                    None => {
+                        let (name, index) = if d.param_index >= 0 {
+                            ("", d.param_index)
+                        } else {
+                            (name, -1)
+                        };
+                        self.send_param_error(
+                            name,
+                            index,
+                            MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                            sender,
+                            out,
+                        );
+                    }
                 }
             }
             MavMessage::PARAM_SET(d) if self.for_us(d.target_system, d.target_component) => {
                 let name = d.param_id.to_str().unwrap_or("");
                 let Some(p) = Param::from_name(name) else {
-                    self.send_statustext_everywhere(
-                        Severity::Warning,
-                        "PARAM_SET: unknown parameter",
+                    self.send_param_error(
+                        name,
+                        -1,
+                        MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                        sender,
                         out,
                     );
+                    let text = format!("PARAM_SET: unknown parameter {name}");
+                    self.send_statustext_everywhere(Severity::Warning, &text, out);
                     return;
                 };
                 // The declared type says how to read the float (PX4 bytewise); the value is
@@ -567,6 +723,14 @@ impl Link {
                 match api.set_param(p, value) {
                     Ok(_) => out.params_changed.push(p),
                     Err(e) => {
+                        let error = match e {
+                            ParamError::ReadOnly(_) => MavParamError::MAV_PARAM_ERROR_READ_ONLY,
+                            ParamError::Unknown => MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+                            ParamError::OutOfRange { .. } | ParamError::Rejected { .. } => {
+                                MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+                            }
+                        };
+                        self.send_param_error(name, p.index() as i16, error, sender, out);
                         let declared = match d.param_type {
                             MavParamType::MAV_PARAM_TYPE_REAL32 => ParamKind::Real,
                             _ => ParamKind::Int,
@@ -639,6 +803,29 @@ impl Link {
                 }
                 api.command(VehicleCommand::Offboard(sp));
             }
+            MavMessage::FILE_TRANSFER_PROTOCOL(d)
+                if self.for_us(d.target_system, d.target_component) =>
+            {
+                self.ftp.handle(
+                    &d.payload,
+                    sender,
+                    now_us,
+                    &mut FtpApi(api),
+                    &mut self.ftp_replies,
+                );
+                self.send_ftp_replies(out);
+            }
+            MavMessage::LOG_REQUEST_LIST(_)
+            | MavMessage::LOG_REQUEST_DATA(_)
+            | MavMessage::LOG_REQUEST_END(_)
+            | MavMessage::LOG_ERASE(_)
+                if self.for_us(
+                    m.target_system_id().unwrap_or(0),
+                    m.target_component_id().unwrap_or(0),
+                ) =>
+            {
+                self.logs.handle(&m, api.logs());
+            }
             MavMessage::PING(d) if d.target_system == 0 && d.target_component == 0 => {
                 let reply = PING_DATA {
                     time_usec: d.time_usec,
@@ -702,7 +889,7 @@ impl Link {
                 }
             }
             CommandKind::RequestMessage(id) => {
-                if id == telemetry::id::AUTOPILOT_VERSION || self.scheduler.knows(id) {
+                if telemetry::on_request_only(id) || self.scheduler.knows(id) {
                     self.send_ack(c.command, CommandResult::Accepted, sender, out);
                     let st = *api.status();
                     if id == telemetry::id::MISSION_CURRENT {
@@ -903,6 +1090,15 @@ fn decode_command(c: &RawCommand) -> CommandKind {
             Some(id) if (0.0..16_777_216.0).contains(&id) => CommandKind::RequestMessage(id as u32),
             _ => CommandKind::Unsupported,
         },
+        // The legacy request commands PX4 maps onto REQUEST_MESSAGE.
+        cmd::REQUEST_PROTOCOL_VERSION => {
+            if finite(p[0]).unwrap_or(0.0) >= 0.5 {
+                CommandKind::RequestMessage(telemetry::id::PROTOCOL_VERSION)
+            } else {
+                CommandKind::Unsupported
+            }
+        }
+        cmd::GET_HOME_POSITION => CommandKind::RequestMessage(telemetry::id::HOME_POSITION),
         cmd::REQUEST_AUTOPILOT_CAPABILITIES => {
             if finite(p[0]).unwrap_or(0.0) >= 0.5 {
                 CommandKind::RequestMessage(telemetry::id::AUTOPILOT_VERSION)

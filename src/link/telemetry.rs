@@ -51,13 +51,32 @@ pub mod id {
     pub const ESTIMATOR_STATUS: u32 = 230;
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
+    pub const PROTOCOL_VERSION: u32 = 300;
+    pub const COMPONENT_INFORMATION: u32 = 395;
+    pub const COMPONENT_METADATA: u32 = 397;
 }
 
-/// Capabilities advertised in AUTOPILOT_VERSION (docs/mavlink.md 1): MISSION_INT, COMMAND_INT,
-/// PARAM_ENCODE_BYTEWISE, SET_POSITION_TARGET_LOCAL_NED, MAVLINK2, MISSION_FENCE and
-/// MISSION_RALLY (the mission protocol stores and returns fence and rally lists, so QGC's
-/// initial connect transfers them). Not SET_ATTITUDE_TARGET (not implemented), no FTP.
-pub const CAPABILITIES: u64 = 4 | 8 | 16 | 128 | 8192 | 16384 | 32768;
+/// Messages sent only when asked for with REQUEST_MESSAGE (or a legacy request command), never
+/// streamed.
+pub fn on_request_only(msg_id: u32) -> bool {
+    matches!(
+        msg_id,
+        id::AUTOPILOT_VERSION
+            | id::PROTOCOL_VERSION
+            | id::COMPONENT_INFORMATION
+            | id::COMPONENT_METADATA
+    )
+}
+
+/// Capabilities advertised in AUTOPILOT_VERSION (docs/mavlink.md 1), each one something the
+/// vehicle takes:
+/// MISSION_FLOAT (legacy MISSION_ITEM) 1, PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
+/// PARAM_ENCODE_BYTEWISE 16, FTP 32 (`link::ftp`), SET_POSITION_TARGET_LOCAL_NED 128,
+/// SET_POSITION_TARGET_GLOBAL_INT 256, MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY
+/// 32768 (the mission protocol stores and returns fence and rally lists, so QGC's initial
+/// connect transfers them). Not SET_ATTITUDE_TARGET 64 (not implemented) nor
+/// SET_ACTUATOR_TARGET or FLIGHT_TERMINATION.
+pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 128 | 256 | 8192 | 16384 | 32768;
 /// flight_sw_version: v1.15.0 "official" (QGC warns below 1.4.1).
 pub const FLIGHT_SW_VERSION: u32 = 0x010F_00FF;
 
@@ -389,6 +408,9 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
         id::ESTIMATOR_STATUS => each(&estimator_status(st)),
+        id::PROTOCOL_VERSION => each(&protocol_version()),
+        id::COMPONENT_METADATA => each(&component_metadata(st)),
+        id::COMPONENT_INFORMATION => each(&component_information(st)),
         id::DEBUG_VECT => {
             let d = &st.d_true;
             let h = &st.d_hat;
@@ -435,12 +457,54 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
     }
 }
 
+/// PX4 main modes and sub modes the base mode depends on (`px4_custom_mode.h`).
+const PX4_MAIN_MANUAL: u32 = 1;
+const PX4_MAIN_ALTCTL: u32 = 2;
+const PX4_MAIN_POSCTL: u32 = 3;
+const PX4_MAIN_AUTO: u32 = 4;
+const PX4_MAIN_ACRO: u32 = 5;
+const PX4_MAIN_OFFBOARD: u32 = 6;
+const PX4_MAIN_STABILIZED: u32 = 7;
+const PX4_AUTO_FOLLOW_TARGET: u32 = 8;
+
+/// HEARTBEAT `base_mode` for `custom_mode`, as PX4 builds it from its control-mode flags:
+/// always CUSTOM_MODE_ENABLED; STABILIZE when attitude is controlled; MANUAL_INPUT in the
+/// stick modes; GUIDED and AUTO (and STABILIZE) in the auto modes, except Follow Target;
+/// SAFETY_ARMED when armed (PX4-PARITY-NOTES 13.1).
+pub fn base_mode(custom_mode: u32, armed: bool) -> MavModeFlag {
+    use MavModeFlag as F;
+    let main = (custom_mode >> 16) & 0xff;
+    let sub = (custom_mode >> 24) & 0xff;
+    let mut base = F::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    base |= match main {
+        PX4_MAIN_MANUAL | PX4_MAIN_ALTCTL | PX4_MAIN_STABILIZED => {
+            F::MAV_MODE_FLAG_STABILIZE_ENABLED | F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        }
+        // Position, but Orbit (sub mode 1) is flown without the sticks.
+        PX4_MAIN_POSCTL if sub == 0 => {
+            F::MAV_MODE_FLAG_STABILIZE_ENABLED | F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        }
+        PX4_MAIN_POSCTL => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
+        PX4_MAIN_ACRO => F::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+        PX4_MAIN_AUTO if sub == PX4_AUTO_FOLLOW_TARGET => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
+        PX4_MAIN_AUTO => {
+            F::MAV_MODE_FLAG_AUTO_ENABLED
+                | F::MAV_MODE_FLAG_GUIDED_ENABLED
+                | F::MAV_MODE_FLAG_STABILIZE_ENABLED
+        }
+        // Position and velocity setpoints (the only offboard kinds taken here).
+        PX4_MAIN_OFFBOARD => F::MAV_MODE_FLAG_STABILIZE_ENABLED,
+        _ => F::empty(),
+    };
+    if armed {
+        base |= F::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    base
+}
+
 /// HEARTBEAT with base_mode set explicitly (never from the crate's DEFAULT, which says armed).
 pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
-    let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if st.armed {
-        base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-    }
+    let base = base_mode(st.custom_mode, st.armed);
     let status = if st.crashed {
         MavState::MAV_STATE_CRITICAL
     } else if st.armed {
@@ -999,6 +1063,50 @@ fn wind_cov(st: &VehicleStatus) -> MavMessage {
     })
 }
 
+/// PROTOCOL_VERSION (answer to REQUEST_MESSAGE 300 and MAV_CMD_REQUEST_PROTOCOL_VERSION): MAVLink
+/// 2 (200), supporting 1 and 2; the definition hashes are not known (zeros, which PX4 also
+/// accepts). Every frame of this vehicle is MAVLink 2, this one too. (Deprecated in common.xml
+/// since 2025-11, but MAVSDK and QGroundControl still ask for it on connect.)
+#[allow(deprecated)]
+pub fn protocol_version() -> MavMessage {
+    MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+        version: 200,
+        min_version: 100,
+        max_version: 200,
+        spec_version_hash: [0; 8],
+        library_version_hash: [0; 8],
+    })
+}
+
+fn general_uri() -> CharArray<100> {
+    let mut uri = [0u8; 100];
+    let s = crate::link::ftp::files::GENERAL_URI.as_bytes();
+    uri[..s.len()].copy_from_slice(s);
+    CharArray::new(uri)
+}
+
+/// COMPONENT_METADATA: where the general metadata file is (served by this vehicle's FTP) and its
+/// CRC.
+pub fn component_metadata(st: &VehicleStatus) -> MavMessage {
+    MavMessage::COMPONENT_METADATA(COMPONENT_METADATA_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        file_crc: crate::link::ftp::files::metadata().general_crc,
+        uri: general_uri(),
+    })
+}
+
+/// COMPONENT_INFORMATION (deprecated form of COMPONENT_METADATA; QGC asks when 397 fails).
+#[allow(deprecated)]
+pub fn component_information(st: &VehicleStatus) -> MavMessage {
+    MavMessage::COMPONENT_INFORMATION(COMPONENT_INFORMATION_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        general_metadata_file_crc: crate::link::ftp::files::metadata().general_crc,
+        peripherals_metadata_file_crc: 0,
+        general_metadata_uri: general_uri(),
+        peripherals_metadata_uri: CharArray::new([0u8; 100]),
+    })
+}
+
 /// AUTOPILOT_VERSION (answer to REQUEST_MESSAGE 148 and the legacy 520).
 pub fn autopilot_version(_st: &VehicleStatus) -> MavMessage {
     let mut custom = [0u8; 8];
@@ -1032,7 +1140,8 @@ mod tests {
         let MavMessage::HEARTBEAT(h) = heartbeat(&st) else {
             panic!()
         };
-        assert_eq!(h.base_mode.bits(), 1);
+        // Hold (AUTO / LOITER): CUSTOM_MODE | AUTO | GUIDED | STABILIZE, as PX4.
+        assert_eq!(h.base_mode.bits(), 29);
         assert_eq!(h.custom_mode, 0x0304_0000);
         assert_eq!(h.mavtype, MavType::MAV_TYPE_QUADROTOR);
         assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
@@ -1040,7 +1149,49 @@ mod tests {
         let MavMessage::HEARTBEAT(h) = heartbeat(&VehicleStatus { armed: true, ..st }) else {
             panic!()
         };
-        assert_eq!(h.base_mode.bits(), 129);
+        assert_eq!(h.base_mode.bits(), 157);
+    }
+
+    #[test]
+    fn base_mode_follows_px4_per_mode() {
+        let cases = [
+            (0x0001_0000, 81), // Manual
+            (0x0007_0000, 81), // Stabilized
+            (0x0002_0000, 81), // Altitude
+            (0x0003_0000, 81), // Position
+            (0x0103_0000, 17), // Orbit (POSCTL / ORBIT)
+            (0x0005_0000, 65), // Acro
+            (0x0404_0000, 29), // Mission
+            (0x0304_0000, 29), // Hold
+            (0x0504_0000, 29), // Return
+            (0x0604_0000, 29), // Land
+            (0x0204_0000, 29), // Takeoff
+            (0x0804_0000, 17), // Follow target
+            (0x0006_0000, 17), // Offboard
+        ];
+        for (mode, want) in cases {
+            assert_eq!(base_mode(mode, false).bits(), want, "{mode:#x}");
+            assert_eq!(base_mode(mode, true).bits(), want | 128, "{mode:#x} armed");
+        }
+    }
+
+    #[test]
+    fn capabilities_are_what_the_vehicle_takes() {
+        use MavProtocolCapability as C;
+        let c = C::from_bits_retain(CAPABILITIES);
+        for bit in [
+            C::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+            C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+            C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+            C::MAV_PROTOCOL_CAPABILITY_FTP,
+            C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+            C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+            C::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+        ] {
+            assert!(c.contains(bit), "{bit:?}");
+        }
+        assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
+        assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION));
     }
 
     #[test]

@@ -167,11 +167,11 @@ fn unknown_commands_and_request_messages_are_unsupported_at_once() {
     let m = command_long(MavCmd::MAV_CMD_DO_ORBIT, [0.0; 7], (1, 1));
     let a = acks(&exchange(&mut link, &mut v, &m, MavlinkVersion::V2));
     assert_eq!(a[0].result, MavResult::MAV_RESULT_UNSUPPORTED);
-    // REQUEST_MESSAGE for COMPONENT_METADATA (397): unsupported; 148: ACK + AUTOPILOT_VERSION.
+    // REQUEST_MESSAGE for OBSTACLE_DISTANCE (330): unsupported; 148: ACK + AUTOPILOT_VERSION.
     let m = command_long(
         MavCmd::MAV_CMD_REQUEST_MESSAGE,
         [
-            397.0,
+            330.0,
             f32::NAN,
             f32::NAN,
             f32::NAN,
@@ -208,7 +208,7 @@ fn unknown_commands_and_request_messages_are_unsupported_at_once() {
     });
     let av = av.unwrap_or_else(|| panic!("no AUTOPILOT_VERSION in {r:?}"));
     assert!(av.capabilities.bits() & 4 != 0, "MISSION_INT");
-    assert!(av.capabilities.bits() & 32 == 0, "no FTP");
+    assert!(av.capabilities.bits() & 32 != 0, "FTP served");
     assert!(
         av.capabilities.bits() & (16384 | 32768) == 16384 | 32768,
         "fence and rally stored"
@@ -416,7 +416,8 @@ fn set_message_interval_and_streams_and_mission_list() {
         }
     });
     let hb = hb.unwrap_or_else(|| panic!("no heartbeat"));
-    assert_eq!((hb.base_mode.bits(), hb.custom_mode), (1, 0x0304_0000));
+    // Hold: PX4's AUTO | GUIDED | STABILIZE | CUSTOM_MODE flags.
+    assert_eq!((hb.base_mode.bits(), hb.custom_mode), (29, 0x0304_0000));
     for want in ["D_F", "D_F_HAT", "S_P"] {
         assert!(
             r.iter().any(
@@ -758,3 +759,5 @@ fn a_refused_mission_count_does_not_wedge_the_upload_in_progress() {
         "{r:?}"
     );
 }
+
+mod protocol;

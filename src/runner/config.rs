@@ -4,6 +4,7 @@
 //! Never touches the simulation's physical parameters (those live in the scenario).
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 
 use crate::frames::Geodetic;
 
@@ -33,6 +34,9 @@ pub struct VehicleConfig {
     pub api_local: SocketAddr,
     /// API link: send here until a peer speaks.
     pub api_remote: SocketAddr,
+    /// This session's tlogs (one per link), written by the runner; empty without a tlog. The log
+    /// protocol serves the `.tlog` files of their directory.
+    pub tlogs: Vec<PathBuf>,
 }
 
 impl VehicleConfig {
@@ -49,6 +53,7 @@ impl VehicleConfig {
             api_local: lo(API_LOCAL_PORT + i),
             // PX4: instances above 9 all use 14549.
             api_remote: lo(API_REMOTE_PORT + i.min(9)),
+            tlogs: Vec::new(),
         }
     }
 }

@@ -247,6 +247,15 @@ impl Tlog {
         }
     }
 
+    /// Push the buffered frames to the file (the log protocol is about to read it).
+    fn flush(&mut self) {
+        if let Some(w) = self.0.as_mut()
+            && let Err(e) = w.flush()
+        {
+            tracing::warn!("tlog flush failed: {e}");
+        }
+    }
+
     fn finish(&mut self, link: &str) -> Result<()> {
         if let Some(mut w) = self.0.take() {
             w.flush().context("flushing the tlog")?;
@@ -327,7 +336,13 @@ async fn run_async(args: RunArgs) -> Result<()> {
         Some(path) => Some((path, crate::plan::load(path)?)),
         None => None,
     };
-    let config = args.vehicle_config(plan.as_ref().and_then(|(_, p)| p.home))?;
+    let mut config = args.vehicle_config(plan.as_ref().and_then(|(_, p)| p.home))?;
+    // The tlogs' paths are decided first: the vehicle's log protocol serves their directory.
+    let tlog_paths = (!args.no_tlog).then(|| tlog_paths(&args, config.instance));
+    config.tlogs = tlog_paths
+        .iter()
+        .flat_map(|(gcs, api)| [gcs.clone(), api.clone()])
+        .collect();
     let scenario = match &args.scenario {
         Some(p) => Some(Scenario::load(p)?),
         None => None,
@@ -372,11 +387,9 @@ async fn run_async(args: RunArgs) -> Result<()> {
             dropped: 0,
         })
     };
-    let (tlog_gcs, tlog_api) = if args.no_tlog {
-        (Tlog(None), Tlog(None))
-    } else {
-        let (gcs, api) = tlog_paths(&args, config.instance);
-        (Tlog::create(&gcs)?, Tlog::create(&api)?)
+    let (tlog_gcs, tlog_api) = match &tlog_paths {
+        None => (Tlog(None), Tlog(None)),
+        Some((gcs, api)) => (Tlog::create(gcs)?, Tlog::create(api)?),
     };
     let mut wires = [
         bind(LinkKind::Gcs, config.gcs_local, tlog_gcs)?,
@@ -440,6 +453,12 @@ async fn run_async(args: RunArgs) -> Result<()> {
                         break;
                     }
                     lateness.record(now.saturating_duration_since(next_deadline));
+                    if station.take_log_flush_request() {
+                        // The log protocol lists the tlogs on this tick: all they hold so far.
+                        for w in wires.iter_mut() {
+                            w.tlog.flush();
+                        }
+                    }
                     transmit(&mut wires, station.tick());
                     ticks_since_epoch += 1;
                     next_deadline = epoch + tick_wall.mul_f64(ticks_since_epoch as f64 + 1.0);

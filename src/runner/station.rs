@@ -180,6 +180,12 @@ impl Station {
         &self.vehicle
     }
 
+    /// True once after the log protocol asked for the tlogs to be flushed: the runner flushes
+    /// them before the next [`Station::tick`], whose polls answer the list from the files.
+    pub fn take_log_flush_request(&mut self) -> bool {
+        self.vehicle.take_log_flush_request()
+    }
+
     /// One link (counters, stream intervals).
     pub fn link(&self, kind: LinkKind) -> &Link {
         &self.links[slot(kind)].link

@@ -20,10 +20,12 @@ use crate::config::{ConfigError, InitialState, ReferenceConfig, Scenario, WindCo
 use crate::control::ControllerKind;
 use crate::disturbance::{FailureConfig, FailureSchedule};
 use crate::frames;
+use crate::link::logs::LogSource;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
 use crate::link::telemetry::TargetStatus;
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
 use crate::plant::RotorConfig;
+use crate::runner::logs::TlogDir;
 use crate::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::{Drive, Sim};
 
@@ -52,6 +54,8 @@ pub struct Vehicle {
     events: EventQueue,
     /// What the sensors read (telemetry only: the flight code uses the true state).
     sensors: Sensors,
+    /// The tlogs the log protocol serves.
+    logs: Option<TlogDir>,
 }
 
 impl Vehicle {
@@ -130,6 +134,7 @@ impl Vehicle {
             }),
             events: EventQueue::new(),
             sensors,
+            logs: (!config.tlogs.is_empty()).then(|| TlogDir::new(config.tlogs.clone())),
         };
         v.refresh_status();
         Ok(v)
@@ -155,6 +160,12 @@ impl Vehicle {
     /// rotor changes. Taken by value from a bounded queue; nothing is allocated.
     pub fn take_events(&mut self) -> EventQueue {
         self.events.take()
+    }
+
+    /// True once after the log protocol asked for the tlog to be flushed (the runner flushes it
+    /// before the next poll of the links).
+    pub fn take_log_flush_request(&mut self) -> bool {
+        self.logs.as_mut().is_some_and(TlogDir::take_flush_request)
     }
 
     /// The one place the autopilot's outbox is drained, after every step and command: what is
@@ -443,6 +454,10 @@ impl VehicleApi for Vehicle {
 
     fn mission_progress(&self) -> (u16, MissionRunState, bool) {
         self.autopilot.mission_progress()
+    }
+
+    fn logs(&mut self) -> Option<&mut dyn LogSource> {
+        self.logs.as_mut().map(|l| l as &mut dyn LogSource)
     }
 }
 
