@@ -8,8 +8,11 @@
 //! as PX4 does), and the burst reads in progress, which [`FtpServer::poll`] paces at
 //! [`BURST_PACKETS_PER_POLL`] packets per tick so a burst never floods the link.
 //!
-//! Leniency (PX4 SITL's clients disagree on session ids: MAVSDK always sends 0, MAVProxy its own
-//! counter): a request naming a session its sender does not hold is served from the sender's
+//! Session ids are the client's: a reply carries the session id of its request, and a session is
+//! known by its owner (system, component) and that id. PX4 SITL's clients disagree on ids:
+//! MAVSDK always sends 0 and ignores the id in replies, MAVProxy picks its own and routes replies
+//! by it, QGroundControl adopts the id of the open's reply; echoing the request's id serves all
+//! three. Leniency: a request naming an id its sender does not hold is served from the sender's
 //! session if it holds exactly one.
 
 pub mod files;
@@ -167,6 +170,8 @@ enum Content {
 
 #[derive(Debug, Clone)]
 struct Burst {
+    /// The session id of the burst request (its packets carry it).
+    client_id: u8,
     offset: usize,
     seq: u16,
     chunk: usize,
@@ -175,6 +180,8 @@ struct Burst {
 #[derive(Debug, Clone)]
 struct Session {
     owner: (u8, u8),
+    /// The id the client gave it.
+    client_id: u8,
     path: String,
     content: Content,
     last_us: u64,
@@ -223,16 +230,14 @@ impl FtpServer {
         self.reports.drain(..)
     }
 
-    /// The session `id` names for `sender`: that slot if the sender holds it, else the
-    /// sender's only session.
+    /// The slot of the session `id` names for `sender`: the sender's session of that id, else
+    /// the sender's only session.
     fn session_of(&self, sender: (u8, u8), id: u8) -> Option<usize> {
-        let id = usize::from(id);
-        if self
-            .sessions
-            .get(id)
-            .is_some_and(|s| s.as_ref().is_some_and(|s| s.owner == sender))
-        {
-            return Some(id);
+        if let Some(i) = self.sessions.iter().position(|s| {
+            s.as_ref()
+                .is_some_and(|s| s.owner == sender && s.client_id == id)
+        }) {
+            return Some(i);
         }
         let mut owned = self
             .sessions
@@ -397,15 +402,11 @@ impl FtpServer {
                     Err(PathError::Protected) => return fail(Nak::FailFileProtected, p),
                 };
                 let size = content.len() as u32;
-                match self.open(sender, path, Content::Read(content), now_us) {
-                    Some(id) => {
-                        p[HEADER_LEN..HEADER_LEN + 4].copy_from_slice(&size.to_le_bytes());
-                        Some(Header {
-                            session: id,
-                            ..ack(4)
-                        })
-                    }
-                    None => fail(Nak::NoSessionsAvailable, p),
+                if self.open(sender, h.session, path, Content::Read(content), now_us) {
+                    p[HEADER_LEN..HEADER_LEN + 4].copy_from_slice(&size.to_le_bytes());
+                    Some(ack(4))
+                } else {
+                    fail(Nak::NoSessionsAvailable, p)
                 }
             }
             op::CREATE_FILE | op::OPEN_FILE_WO => {
@@ -417,15 +418,11 @@ impl FtpServer {
                             applied: 0,
                             skipped: 0,
                         };
-                        match self.open(sender, path, content, now_us) {
-                            Some(id) => {
-                                p[HEADER_LEN..HEADER_LEN + 4].fill(0);
-                                Some(Header {
-                                    session: id,
-                                    ..ack(4)
-                                })
-                            }
-                            None => fail(Nak::NoSessionsAvailable, p),
+                        if self.open(sender, h.session, path, content, now_us) {
+                            p[HEADER_LEN..HEADER_LEN + 4].fill(0);
+                            Some(ack(4))
+                        } else {
+                            fail(Nak::NoSessionsAvailable, p)
                         }
                     }
                     // Everything else in the tree is read-only.
@@ -448,10 +445,7 @@ impl FtpServer {
                 }
                 let n = (data.len() - ofs).min(MAX_DATA);
                 p[HEADER_LEN..HEADER_LEN + n].copy_from_slice(&data[ofs..ofs + n]);
-                Some(Header {
-                    session: i as u8,
-                    ..ack(n as u8)
-                })
+                Some(ack(n as u8))
             }
             op::BURST_READ_FILE => {
                 let Some(i) = self.session_of(sender, h.session) else {
@@ -463,6 +457,7 @@ impl FtpServer {
                 }
                 s.last_us = now_us;
                 s.burst = Some(Burst {
+                    client_id: h.session,
                     offset: h.offset as usize,
                     seq: h.seq.wrapping_add(1),
                     chunk: 0,
@@ -498,10 +493,7 @@ impl FtpServer {
                     return fail(Nak::Fail, p);
                 }
                 p[HEADER_LEN..HEADER_LEN + 4].copy_from_slice(&u32::from(h.size).to_le_bytes());
-                Some(Header {
-                    session: i as u8,
-                    ..ack(4)
-                })
+                Some(ack(4))
             }
             op::CALC_FILE_CRC32 => {
                 let path = data_str(p, h.size);
@@ -533,25 +525,38 @@ impl FtpServer {
         }
     }
 
-    /// Open a session for `owner`: a retried open of the same path replaces the owner's
-    /// session; otherwise the first free slot. `None` when every slot is busy.
-    fn open(&mut self, owner: (u8, u8), path: String, content: Content, now_us: u64) -> Option<u8> {
-        let slot = self
+    /// Open session `client_id` for `owner`: it replaces the owner's session of that id, or of
+    /// the same path (a retried open whose reply was lost); otherwise it takes the first free
+    /// slot. False when every slot is busy.
+    fn open(
+        &mut self,
+        owner: (u8, u8),
+        client_id: u8,
+        path: String,
+        content: Content,
+        now_us: u64,
+    ) -> bool {
+        let Some(slot) = self
             .sessions
             .iter()
             .position(|s| {
-                s.as_ref()
-                    .is_some_and(|s| s.owner == owner && s.path == path)
+                s.as_ref().is_some_and(|s| {
+                    s.owner == owner && (s.client_id == client_id || s.path == path)
+                })
             })
-            .or_else(|| self.sessions.iter().position(Option::is_none))?;
+            .or_else(|| self.sessions.iter().position(Option::is_none))
+        else {
+            return false;
+        };
         self.sessions[slot] = Some(Session {
             owner,
+            client_id,
             path,
             content,
             last_us: now_us,
             burst: None,
         });
-        Some(slot as u8)
+        true
     }
 
     /// Send the next packets of the bursts in progress (round-robin, at most
@@ -580,7 +585,7 @@ impl FtpServer {
             let mut p = [0u8; PAYLOAD_LEN];
             let mut h = Header {
                 seq: b.seq,
-                session: i as u8,
+                session: b.client_id,
                 opcode: op::ACK,
                 size: 0,
                 req_opcode: op::BURST_READ_FILE,

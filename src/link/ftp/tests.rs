@@ -298,7 +298,11 @@ fn sessions_are_bounded_and_expire_on_vehicle_time() {
             (10 + k, 1),
             0,
         );
-        assert_eq!((h.opcode, h.session), (op::ACK, k));
+        assert_eq!(
+            (h.opcode, h.session),
+            (op::ACK, 0),
+            "the client's id, echoed"
+        );
     }
     let (h, d) = ask_from(
         &mut s,
@@ -314,11 +318,11 @@ fn sessions_are_bounded_and_expire_on_vehicle_time() {
         1_000_000,
     );
     assert_eq!(nak_code(&h, &d), Some(Nak::NoSessionsAvailable as u8));
-    // Another client's session id is not yours.
+    // Another client's session is not yours.
     let (h, d) = ask_from(
         &mut s,
         &mut v,
-        req(2, op::READ_FILE, 1, 0, &[]),
+        req(2, op::READ_FILE, 0, 0, &[]),
         (99, 1),
         1_000_000,
     );
@@ -344,18 +348,34 @@ fn sessions_are_bounded_and_expire_on_vehicle_time() {
 #[test]
 fn a_client_that_names_its_own_session_ids_is_served_from_its_session() {
     let (mut s, mut v) = (FtpServer::new(), fake());
+    // MAVProxy picks its own ids and routes replies by them: they are echoed.
     let (h, _) = ask(
         &mut s,
         &mut v,
-        req(0, op::OPEN_FILE_RO, 7, 0, b"@PARAM/param.pck"),
+        req(0, op::OPEN_FILE_RO, 85, 0, b"@PARAM/param.pck"),
     );
-    assert_eq!(h.session, 0);
-    // MAVProxy keeps using its own counter (7).
-    let (r, d) = ask(&mut s, &mut v, req(2, op::READ_FILE, 7, 0, &[]));
-    assert_eq!(r.opcode, op::ACK);
+    assert_eq!((h.opcode, h.session), (op::ACK, 85));
+    let (r, d) = ask(&mut s, &mut v, req(2, op::READ_FILE, 85, 0, &[]));
+    assert_eq!((r.opcode, r.session), (op::ACK, 85));
     assert_eq!(&d[..2], &pck::MAGIC.to_le_bytes());
-    let (r, _) = ask(&mut s, &mut v, req(4, op::TERMINATE_SESSION, 7, 0, &[]));
+    // A second session of the same client, another id.
+    let (h2, _) = ask(
+        &mut s,
+        &mut v,
+        req(4, op::OPEN_FILE_RO, 86, 0, b"etc/extras/parameters.json"),
+    );
+    assert_eq!((h2.opcode, h2.session), (op::ACK, 86));
+    assert_eq!(s.open_sessions(), 2);
+    let (r, d) = ask(&mut s, &mut v, req(6, op::READ_FILE, 86, 0, &[]));
+    assert_eq!((r.session, d[0]), (86, b'{'));
+    // An id it does not hold, while it holds two: refused.
+    let (r, d) = ask(&mut s, &mut v, req(8, op::READ_FILE, 3, 0, &[]));
+    assert_eq!(nak_code(&r, &d), Some(Nak::InvalidSession as u8));
+    let (r, _) = ask(&mut s, &mut v, req(10, op::TERMINATE_SESSION, 85, 0, &[]));
     assert_eq!(r.opcode, op::ACK);
+    // Now it holds one: a wrong id is served from it (MAVSDK-style leniency).
+    let (r, d) = ask(&mut s, &mut v, req(12, op::READ_FILE, 0, 0, &[]));
+    assert_eq!((r.opcode, r.session, d[0]), (op::ACK, 0, b'{'));
 }
 
 fn upload_file(entries: &[(&str, f32)]) -> Vec<u8> {

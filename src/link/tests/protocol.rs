@@ -343,3 +343,67 @@ fn the_log_protocol_answers_even_without_logs() {
     assert_eq!(entries.len(), 1);
     assert_eq!(entries[0].num_logs, 0);
 }
+
+#[test]
+fn a_param_pck_upload_over_the_link_is_reported_and_broadcast_on_the_other_link() {
+    let mut v = TestVehicle::new();
+    let mut api = Link::new(LinkKind::Api, 1);
+    let mut gcs = Link::new(LinkKind::Gcs, 1);
+    let mut out = Outbox::new();
+    gcs.poll(0, &mut v, &mut out);
+    let name = b"MPC_XY_P";
+    let mut file = ftp::pck::MAGIC.to_le_bytes().to_vec();
+    file.extend_from_slice(&1u16.to_le_bytes());
+    file.extend_from_slice(&((6 + 2 + name.len() + 4) as u16).to_le_bytes());
+    file.extend_from_slice(&[4, ((name.len() - 1) as u8) << 4]);
+    file.extend_from_slice(name);
+    file.extend_from_slice(&1.5f32.to_le_bytes());
+    let (h, _) = ftp_exchange(
+        &mut api,
+        &mut v,
+        0,
+        ftp::op::CREATE_FILE,
+        0,
+        b"@PARAM/param.pck",
+    );
+    assert_eq!(h.opcode, ftp::op::ACK);
+    let (h, _) = ftp_exchange(&mut api, &mut v, 2, ftp::op::WRITE_FILE, 0, &file);
+    assert_eq!(h.opcode, ftp::op::ACK);
+    let mut payload = [0u8; ftp::PAYLOAD_LEN];
+    ftp::Header {
+        seq: 4,
+        session: 0,
+        opcode: ftp::op::TERMINATE_SESSION,
+        size: 0,
+        req_opcode: 0,
+        burst_complete: 0,
+        offset: 0,
+    }
+    .write(&mut payload);
+    let m = MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+        target_network: 0,
+        target_system: 1,
+        target_component: 1,
+        payload,
+    });
+    let r = exchange(&mut api, &mut v, &m, MavlinkVersion::V2);
+    let texts = statustexts(&r);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("param.pck upload: 1 parameters set, 0 skipped")),
+        "{texts:?}"
+    );
+    assert_eq!(v.params.get(Param::MpcXyP), ParamValue::Real(1.5));
+    let mut seen = Vec::new();
+    for t in [1_000u64, 7_000] {
+        let mut out = Outbox::new();
+        gcs.poll(t, &mut v, &mut out);
+        seen.extend(
+            param_values(&replies(&out))
+                .into_iter()
+                .map(|p| p.param_id.to_str().unwrap_or("").to_string()),
+        );
+    }
+    assert_eq!(seen, vec!["MPC_XY_P"]);
+}
