@@ -29,7 +29,11 @@ fn heartbeat_params_and_unknown_commands() {
     assert_eq!((version, sys), (MavlinkVersion::V2, 1));
     assert_eq!(hb.mavtype, MavType::MAV_TYPE_QUADROTOR);
     assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
-    assert_eq!(hb.base_mode.bits(), 1, "custom mode enabled, not armed");
+    assert_eq!(
+        hb.base_mode.bits(),
+        29,
+        "Hold, as PX4 says it: custom mode, auto, guided, stabilize; not armed"
+    );
     assert_eq!(hb.custom_mode, 0x0304_0000, "Hold");
     assert_eq!(hb.system_status, MavState::MAV_STATE_STANDBY);
     assert_eq!(hb.mavlink_version, 3);
@@ -52,7 +56,7 @@ fn heartbeat_params_and_unknown_commands() {
     let r = v.command(
         MavCmd::MAV_CMD_REQUEST_MESSAGE,
         [
-            397.0,
+            330.0, // OBSTACLE_DISTANCE: not sent by this vehicle
             f32::NAN,
             f32::NAN,
             f32::NAN,
