@@ -123,10 +123,10 @@ impl LogSource for TlogDir {
         let mut probe = Vec::new();
         self.list(&mut probe);
         for p in std::mem::take(&mut self.listed) {
-            if !self.is_current(&p) {
-                if let Err(e) = std::fs::remove_file(&p) {
-                    tracing::warn!("LOG_ERASE: could not delete {}: {e}", p.display());
-                }
+            if !self.is_current(&p)
+                && let Err(e) = std::fs::remove_file(&p)
+            {
+                tracing::warn!("LOG_ERASE: could not delete {}: {e}", p.display());
             }
         }
     }

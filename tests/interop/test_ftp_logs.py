@@ -168,6 +168,20 @@ def test_mavsdk_params_over_param_value_and_ftp_agree_and_an_upload_is_seen_on_t
     try:
         gcs.wait_heartbeat(5)
         loop.run(param.set_param_float("MPC_XY_CRUISE", 7.5), 10, "set MPC_XY_CRUISE")
+        # A name the vehicle lacks fails at once (PARAM_ERROR), as on PX4, instead of timing out.
+        from mavsdk.plugins.param import ParamError, ParamResult
+
+        async def set_unknown():
+            try:
+                await param.set_param_int("NO_SUCH_PARAM", 1)
+            except ParamError as e:
+                return e.result
+            return None
+
+        t0 = time.monotonic()
+        result = loop.run(set_unknown(), 10, "set an unknown parameter")
+        assert result == ParamResult.DOES_NOT_EXIST, result
+        assert time.monotonic() - t0 < 1.0, "answered, not timed out"
         all_params = loop.run(param.get_all_params(), 30, "get_all_params")
         expect = {p.name: (3, struct.unpack("<I", struct.pack("<i", p.value))[0]) for p in all_params.int_params}
         expect.update({p.name: (4, struct.unpack("<I", struct.pack("<f", p.value))[0]) for p in all_params.float_params})

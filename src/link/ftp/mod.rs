@@ -188,12 +188,16 @@ struct Session {
     burst: Option<Burst>,
 }
 
+/// A reply and what identifies a resend of its request: sequence number, opcode, offset and
+/// sender.
+type Answered = (u16, u8, u32, (u8, u8), Reply);
+
 /// The FTP server of one link. See the module docs.
 #[derive(Debug, Default)]
 pub struct FtpServer {
     sessions: [Option<Session>; MAX_SESSIONS],
-    /// The last reply with the request it answered (header fields that identify a resend).
-    last: Option<(u16, u8, u32, (u8, u8), Reply)>,
+    /// The last reply with the request it answered.
+    last: Option<Answered>,
     /// Session served next by the burst round-robin.
     next_burst: usize,
     /// Upload results not yet reported.

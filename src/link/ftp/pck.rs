@@ -350,9 +350,12 @@ impl Upload {
     }
 }
 
-/// Decode a whole file (for tests and the upload's own checks): the header's `(num, total)` and
-/// every entry with its default, if it carries one.
-pub fn decode(bytes: &[u8]) -> Option<(u16, u16, Vec<(Entry, Option<EntryValue>)>)> {
+/// A decoded file: the header's `num` and `total`, and every entry with its default, if it
+/// carries one.
+pub type Decoded = (u16, u16, Vec<(Entry, Option<EntryValue>)>);
+
+/// Decode a whole file (for tests and checks).
+pub fn decode(bytes: &[u8]) -> Option<Decoded> {
     if bytes.len() < HEADER_LEN {
         return None;
     }
