@@ -200,7 +200,11 @@ def test_unknown_commands_answered_unsupported(sitl, gcs):
     ver = gcs.recv("AUTOPILOT_VERSION", 5)
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+    # MAVLink FTP is served (the parameters as param.pck, component metadata), and the
+    # global-frame offboard setpoints are taken.
+    assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
+    assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
 
 
 def test_land_and_auto_disarm(sitl, gcs):
