@@ -6,7 +6,8 @@
 - MAVSDK (native API): `param.get_all_params` over PARAM_VALUE, an FTP burst download of `param.pck` that agrees
   with it bit for bit, an FTP upload of a one-entry `param.pck` that the other link sees as a PARAM_VALUE, and the
   component metadata (its parameter JSON, QGroundControl's schema) fetched over FTP.
-- MAVSDK LogFiles lists the session's tlog and downloads it byte-identical to the file.
+- MAVSDK LogFiles lists the session's tlogs (one per link) after an older one and downloads them byte-identical to
+  the files.
 """
 
 from __future__ import annotations
@@ -253,19 +254,22 @@ def test_mavsdk_log_files_downloads_the_session_tlog_byte_identical(mavsdk_sessi
     logs = LogFilesAsync(system)
     time.sleep(1.0)  # some telemetry in this session's tlog
     entries = loop.run(logs.get_entries(), 20, "LogFiles.get_entries")
-    assert [e.id for e in entries] == [0, 1], entries
+    # The older session first, then this session's two (the API link's `-api` tlog sorts first).
+    assert [e.id for e in entries] == [0, 1, 2], entries
     assert entries[0].size_bytes == old.stat().st_size
-    current = entries[1]
-    assert current.size_bytes > 1000, "the tlog was flushed before the list"
+    files = [old, tlog.parent / "session-api.tlog", tlog]
 
     async def download(entry, path):
         async for _ in logs.download_log_file(entry, str(path)):
             pass
 
-    loop.run(download(current, tmp_path / "current.tlog"), 60, "download the session's tlog")
-    loop.run(download(entries[0], tmp_path / "older.tlog"), 60, "download the older tlog")
-    got = (tmp_path / "current.tlog").read_bytes()
-    assert len(got) == current.size_bytes
-    # The tlog keeps growing while it is downloaded: the download is its prefix as listed.
-    assert tlog.read_bytes()[:len(got)] == got
-    assert (tmp_path / "older.tlog").read_bytes() == old.read_bytes()
+    for entry, file in zip(entries, files):
+        if file != old:
+            assert entry.size_bytes > 1000, f"{file.name}: flushed before the list"
+        local = tmp_path / f"got-{entry.id}.tlog"
+        loop.run(download(entry, local), 60, f"download {file.name}")
+        got = local.read_bytes()
+        assert len(got) == entry.size_bytes
+        # This session's tlogs keep growing while they are downloaded: a download is the file's
+        # prefix as listed.
+        assert file.read_bytes()[:len(got)] == got, file.name
