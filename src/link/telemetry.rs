@@ -470,7 +470,7 @@ const PX4_AUTO_FOLLOW_TARGET: u32 = 8;
 /// HEARTBEAT `base_mode` for `custom_mode`, as PX4 builds it from its control-mode flags:
 /// always CUSTOM_MODE_ENABLED; STABILIZE when attitude is controlled; MANUAL_INPUT in the
 /// stick modes; GUIDED and AUTO (and STABILIZE) in the auto modes, except Follow Target;
-/// SAFETY_ARMED when armed (PX4-PARITY-NOTES 13.1).
+/// SAFETY_ARMED when armed (PX4 `streams/HEARTBEAT.hpp` from `vehicle_control_mode`).
 pub fn base_mode(custom_mode: u32, armed: bool) -> MavModeFlag {
     use MavModeFlag as F;
     let main = (custom_mode >> 16) & 0xff;
