@@ -1,55 +1,93 @@
-//! The real-time loop: one tokio task owns the [`Station`] (the vehicle and its links) and the
-//! two links' sockets. A `select!` waits for a datagram on either socket or the next tick
-//! deadline; ticks are paced against the wall clock from a fixed start (deadline
-//! `k * dt / speed`), so the rate never drifts, and missed deadlines are caught up by ticking
-//! back to back. Everything happens in this one task: deterministic order, no locks.
-//!
-//! Owns sockets, pacing, shutdown, the run statistics and the tlog files; everything the
-//! vehicle says and answers comes from the station.
+//! `chadc-sitl run`: the command line of the live vehicle (or fleet), the vehicles' identities,
+//! homes and tlog files. The tick threads, sockets and pacing are [`super::fleet`]'s; one vehicle
+//! is a fleet of one.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
-use tokio::net::UdpSocket;
 
 use super::config::VehicleConfig;
-use super::station::{LinkOutput, Output, Station, link_name};
+use super::fleet::{self, FleetOptions, Member};
+use super::station::Station;
 use super::vehicle::Vehicle;
 use crate::autopilot::Param;
 use crate::config::Scenario;
 use crate::frames::Geodetic;
+use crate::link::VehicleApi as _;
 use crate::link::tlog::TlogWriter;
-use crate::link::{LinkKind, VehicleApi};
 
-/// Ticks later than this behind schedule are dropped (the vehicle slows instead of racing).
-const MAX_CATCH_UP: Duration = Duration::from_millis(500);
-/// A tick may run this much before its deadline. tokio's timer has a 1 ms granularity (it
-/// rounds a deadline up to the next millisecond), so waking half a millisecond early bounds
-/// the offset from the deadline by half a millisecond either way; the average rate is exact.
-const EARLY: Duration = Duration::from_micros(500);
+/// `--speed`: a factor in (0, 1000], or `max` (as fast as the CPU allows; infinite here).
+fn parse_speed(s: &str) -> Result<f64, String> {
+    if s.eq_ignore_ascii_case("max") {
+        return Ok(f64::INFINITY);
+    }
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("`{s}` is neither a number nor `max`"))?;
+    if v.is_finite() && v > 0.0 && v <= 1000.0 {
+        Ok(v)
+    } else {
+        Err("--speed must be in (0, 1000], or max".to_owned())
+    }
+}
 
-/// `chadc-sitl run`: the live vehicle.
+/// `chadc-sitl run`: the live vehicle, or `--vehicles N` of them.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
     /// PX4-style instance I: system id 1+I, local ports 18570+I (GCS) and 14580+I (API), API
     /// remote port 14540+I up to 14549 (PX4's rule: every instance from 9 on sends to 14549).
+    /// With --vehicles N, the first vehicle's instance (vehicle i is instance I+i).
     #[arg(long, default_value_t = 0)]
     pub instance: u8,
-    /// Run this many times faster than real time (streams and timeouts are on vehicle time).
-    #[arg(long, default_value_t = 1.0)]
+    /// Run N vehicles in this process: vehicle i is instance I+i (system id 1+I+i, its own
+    /// ports, parameters, mission, tlog and failures), homes on a grid from --home-* (see
+    /// --spacing) or from --positions.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=254))]
+    pub vehicles: u16,
+    /// Grid spacing of the vehicles' homes (m): vehicle i at row i / C (north), column i % C
+    /// (east), C = --columns or the smallest C with C*C >= N.
+    #[arg(long, default_value_t = 5.0)]
+    pub spacing: f64,
+    /// Grid columns (default: ceil(sqrt(N))).
+    #[arg(long)]
+    pub columns: Option<u16>,
+    /// Homes from a file instead of the grid: one line per vehicle, `lat,lon[,alt]` (deg, deg,
+    /// m AMSL; a missing altitude is --home-alt's); `#` starts a comment.
+    #[arg(long)]
+    pub positions: Option<PathBuf>,
+    /// Serve every vehicle's GCS link from one socket (--gcs-local, default 18570+I): frames are
+    /// routed by target system (0 or none: every vehicle), as mavlink-router users expect.
+    #[arg(long)]
+    pub gcs_local_shared: bool,
+    /// Tick threads (default: one per core, at most one per vehicle).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Do not ask for real-time scheduling. By default the tick threads run under SCHED_FIFO
+    /// priority 10 when the process may (root or CAP_SYS_NICE; otherwise normal scheduling, said
+    /// at start), as PX4's POSIX build runs its tasks; never at `--speed max`.
+    #[arg(long)]
+    pub no_realtime: bool,
+    /// Run this many times faster than real time, or `max` (as fast as the CPU allows, each
+    /// datagram still handled within one tick). Streams, timeouts, TIMESYNC, SYSTEM_TIME and
+    /// tlog stamps are on vehicle time.
+    #[arg(long, default_value = "1", value_parser = parse_speed)]
     pub speed: f64,
     /// Scenario file (TOML): plant, controller, drag and turbulence from it; its gusts and
     /// failures run from the first takeoff on.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Mission to store at start (QGC .plan, or .waypoints): flown when Mission mode starts.
+    /// With --vehicles, every vehicle stores it.
     #[arg(long)]
     pub mission: Option<PathBuf>,
     /// The GCS link's tlog (default: logs/chadc-sitl-<unix time>-<instance>.tlog); the API
     /// link's is written beside it, named with `-api` before the extension. One file per link:
-    /// every frame that came in or went out on it.
+    /// every frame that came in or went out on it. With --vehicles, `-<instance>` is added
+    /// before the extension.
     #[arg(long)]
     pub tlog: Option<PathBuf>,
     /// Do not write tlogs.
@@ -58,7 +96,8 @@ pub struct RunArgs {
     /// Print the parameter table (Markdown: name, type, default, range, unit, meaning) and exit.
     #[arg(long)]
     pub print_params: bool,
-    /// Print tick lateness (p50/p99/max) and the real-time factor every 10 s and at exit.
+    /// Print tick lateness (p50/p99/max) and the real-time factor of every vehicle every 10 s and
+    /// at exit.
     #[arg(long)]
     pub stats: bool,
     /// Stop after this much vehicle time (s).
@@ -67,20 +106,25 @@ pub struct RunArgs {
     /// Initial controller (default: CTL_TYPE's default).
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::control::ControllerKind::NAMES))]
     pub controller: Option<String>,
-    /// GCS link local address (default 127.0.0.1:18570+instance).
+    /// GCS link local address (default 127.0.0.1:18570+instance). With --vehicles, vehicle i
+    /// binds this port + i (unless --gcs-local-shared).
     #[arg(long)]
     pub gcs_local: Option<SocketAddr>,
-    /// GCS link remote address until a peer speaks (default 127.0.0.1:14550).
+    /// GCS link remote address until a peer speaks (default 127.0.0.1:14550), shared by every
+    /// vehicle.
     #[arg(long)]
     pub gcs_remote: Option<SocketAddr>,
-    /// API link local address (default 127.0.0.1:14580+instance).
+    /// API link local address (default 127.0.0.1:14580+instance). With --vehicles, vehicle i
+    /// binds this port + i.
     #[arg(long)]
     pub api_local: Option<SocketAddr>,
     /// API link remote address until a peer speaks (default 127.0.0.1:14540+instance, at most
-    /// 14549: instances 9 and above all send to 14549, as PX4's do).
+    /// 14549: instances 9 and above all send to 14549, as PX4's do). With --vehicles, vehicle i
+    /// sends to this port + i.
     #[arg(long)]
     pub api_remote: Option<SocketAddr>,
-    /// Home latitude (deg) [default: the --mission plan's planned home, else 47.397742].
+    /// Home latitude (deg) [default: the --mission plan's planned home, else 47.397742]. With
+    /// --vehicles, the grid's origin (vehicle 0's home).
     #[arg(long, allow_negative_numbers = true)]
     pub home_lat: Option<f64>,
     /// Home longitude (deg) [default: the plan's, else 8.545594].
@@ -95,6 +139,13 @@ impl Default for RunArgs {
     fn default() -> Self {
         RunArgs {
             instance: 0,
+            vehicles: 1,
+            spacing: 5.0,
+            columns: None,
+            positions: None,
+            gcs_local_shared: false,
+            threads: None,
+            no_realtime: false,
             speed: 1.0,
             scenario: None,
             mission: None,
@@ -119,114 +170,151 @@ impl RunArgs {
     /// The vehicle configuration these arguments describe, with home from `--home-*`, else from
     /// `plan_home` (a preloaded plan's planned home), else PX4 SITL's default.
     pub fn vehicle_config(&self, plan_home: Option<Geodetic>) -> Result<VehicleConfig> {
-        anyhow::ensure!(self.instance < 254, "--instance must be below 254");
+        self.member_config(0, plan_home)
+    }
+
+    /// Vehicle `i`'s configuration (instance `--instance` + i; explicit local addresses and the
+    /// API remote move up by i; its home is the grid point i, or line i of `--positions`, read
+    /// by the caller into `homes`).
+    fn member_config(&self, i: u16, plan_home: Option<Geodetic>) -> Result<VehicleConfig> {
+        let instance = u16::from(self.instance) + i;
         anyhow::ensure!(
-            self.speed.is_finite() && self.speed > 0.0 && self.speed <= 1000.0,
-            "--speed must be in (0, 1000]"
+            instance < 254,
+            "--instance plus --vehicles must stay below 254 (system ids 1..254)"
         );
+        anyhow::ensure!(
+            self.speed.is_infinite() || (self.speed > 0.0 && self.speed <= 1000.0),
+            "--speed must be in (0, 1000], or max"
+        );
+        let home = self.origin(plan_home)?;
+        let mut c = VehicleConfig::for_instance(instance as u8);
+        c.home = home;
+        let shift = |a: SocketAddr| -> Result<SocketAddr> {
+            let port = a
+                .port()
+                .checked_add(i)
+                .with_context(|| format!("{a} plus vehicle {i} is past the last port"))?;
+            Ok(SocketAddr::new(a.ip(), port))
+        };
+        let shared = self.gcs_local_shared;
+        c.gcs_local = match self.gcs_local {
+            Some(a) if !shared => shift(a)?,
+            Some(a) => a,
+            None if shared => VehicleConfig::for_instance(self.instance).gcs_local,
+            None => c.gcs_local,
+        };
+        c.gcs_remote = self.gcs_remote.unwrap_or(c.gcs_remote);
+        c.api_local = match self.api_local {
+            Some(a) => shift(a)?,
+            None => c.api_local,
+        };
+        c.api_remote = match self.api_remote {
+            Some(a) => shift(a)?,
+            None => c.api_remote,
+        };
+        Ok(c)
+    }
+
+    /// `--home-*`, else the plan's home, else PX4 SITL's.
+    fn origin(&self, plan_home: Option<Geodetic>) -> Result<Geodetic> {
         let base = plan_home.unwrap_or_default();
         let home = Geodetic {
             lat_deg: self.home_lat.unwrap_or(base.lat_deg),
             lon_deg: self.home_lon.unwrap_or(base.lon_deg),
             alt_amsl_m: self.home_alt.unwrap_or(base.alt_amsl_m),
         };
+        check_home(&home)?;
+        Ok(home)
+    }
+
+    /// Every vehicle's home: the grid about the origin, or `positions` (the lines of
+    /// `--positions`, already read).
+    fn homes(&self, plan_home: Option<Geodetic>, positions: Option<&str>) -> Result<Vec<Geodetic>> {
+        let n = usize::from(self.vehicles);
+        let origin = self.origin(plan_home)?;
+        if let Some(text) = positions {
+            let homes = parse_positions(text, origin.alt_amsl_m)?;
+            anyhow::ensure!(
+                homes.len() >= n,
+                "--positions lists {} positions for {n} vehicles",
+                homes.len()
+            );
+            return Ok(homes.into_iter().take(n).collect());
+        }
         anyhow::ensure!(
-            home.lat_deg.abs() < 89.0 && home.lon_deg.abs() <= 180.0 && home.alt_amsl_m.is_finite(),
-            "home must be a latitude within +-89 deg, a longitude within +-180 deg and a finite altitude"
+            self.spacing.is_finite() && (0.0..=1000.0).contains(&self.spacing),
+            "--spacing must be within 0 .. 1000 m"
         );
-        let mut c = VehicleConfig::for_instance(self.instance);
-        c.home = home;
-        c.gcs_local = self.gcs_local.unwrap_or(c.gcs_local);
-        c.gcs_remote = self.gcs_remote.unwrap_or(c.gcs_remote);
-        c.api_local = self.api_local.unwrap_or(c.api_local);
-        c.api_remote = self.api_remote.unwrap_or(c.api_remote);
-        Ok(c)
-    }
-}
-
-/// Tick lateness histogram: 10 µs buckets up to 100 ms (fixed size: no allocation per tick).
-struct Lateness {
-    buckets: Vec<u32>,
-    count: u64,
-    max_us: u64,
-}
-
-impl Lateness {
-    const BUCKET_US: u64 = 10;
-    fn new() -> Self {
-        Lateness {
-            buckets: vec![0; 10_001],
-            count: 0,
-            max_us: 0,
-        }
-    }
-    fn record(&mut self, late: Duration) {
-        let us = late.as_micros() as u64;
-        let i = ((us / Self::BUCKET_US) as usize).min(self.buckets.len() - 1);
-        self.buckets[i] += 1;
-        self.count += 1;
-        self.max_us = self.max_us.max(us);
-    }
-    fn quantile_us(&self, q: f64) -> u64 {
-        let want = (self.count as f64 * q).ceil() as u64;
-        let mut acc = 0u64;
-        for (i, n) in self.buckets.iter().enumerate() {
-            acc += u64::from(*n);
-            if acc >= want.max(1) {
-                return (i as u64 + 1) * Self::BUCKET_US;
+        let cols = match self.columns {
+            Some(c) => {
+                anyhow::ensure!(c >= 1, "--columns must be at least 1");
+                usize::from(c)
             }
+            None => (1..=n).find(|c| c * c >= n).unwrap_or(1),
+        };
+        Ok((0..n)
+            .map(|i| {
+                let ned = nalgebra::Vector3::new(
+                    (i / cols) as f64 * self.spacing,
+                    (i % cols) as f64 * self.spacing,
+                    0.0,
+                );
+                crate::frames::ned_to_geodetic(&origin, ned)
+            })
+            .collect())
+    }
+}
+
+fn check_home(home: &Geodetic) -> Result<()> {
+    anyhow::ensure!(
+        home.lat_deg.abs() < 89.0 && home.lon_deg.abs() <= 180.0 && home.alt_amsl_m.is_finite(),
+        "home must be a latitude within +-89 deg, a longitude within +-180 deg and a finite altitude"
+    );
+    Ok(())
+}
+
+/// `--positions`: `lat,lon[,alt]` per line; blank lines and `#` comments skipped.
+fn parse_positions(text: &str, default_alt_m: f64) -> Result<Vec<Geodetic>> {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
         }
-        self.max_us
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |s: &str| -> Result<f64> {
+            s.parse::<f64>()
+                .with_context(|| format!("--positions line {}: `{s}` is not a number", n + 1))
+        };
+        anyhow::ensure!(
+            f.len() == 2 || f.len() == 3,
+            "--positions line {}: want lat,lon[,alt], got `{line}`",
+            n + 1
+        );
+        let home = Geodetic {
+            lat_deg: num(f[0])?,
+            lon_deg: num(f[1])?,
+            alt_amsl_m: if f.len() == 3 {
+                num(f[2])?
+            } else {
+                default_alt_m
+            },
+        };
+        check_home(&home).with_context(|| format!("--positions line {}", n + 1))?;
+        out.push(home);
     }
+    Ok(out)
 }
 
-/// One link's sockets, tlog and counters.
-struct Wire {
-    kind: LinkKind,
-    /// Receives (tokio: the loop waits on it).
-    socket: UdpSocket,
-    /// Sends: a plain handle to the same socket. A tokio socket's `try_send_to` answers
-    /// WouldBlock without trying until the runtime has polled the socket's readiness once, which
-    /// it had not yet done when the first tick's frames went out: they were lost. A `sendto` on
-    /// this handle always reaches the kernel (non-blocking: a full socket buffer drops the frame).
-    sender: std::net::UdpSocket,
-    tlog: Tlog,
-    sent: u64,
-    dropped: u64,
-}
-
-impl Wire {
-    fn name(&self) -> &'static str {
-        link_name(self.kind)
-    }
-
-    /// Log the frames that came in, send the frames to send; a frame is logged only once it went
-    /// out (one that could not be sent is counted as dropped, not logged).
-    fn transmit(&mut self, out: &LinkOutput) {
-        for f in out.rx_frames() {
-            self.tlog.write(f);
-        }
-        for f in out.tx_frames() {
-            match self.sender.send_to(f, out.dest()) {
-                Ok(_) => {
-                    self.sent += 1;
-                    self.tlog.write(f);
-                }
-                Err(_) => self.dropped += 1,
-            }
-        }
-    }
-}
-
-fn transmit(wires: &mut [Wire; 2], output: &Output) {
-    for w in wires.iter_mut() {
-        w.transmit(output.link(w.kind));
-    }
-}
-
-struct Tlog(Option<TlogWriter>);
+/// One link's tlog, stamped by the caller (Unix start time plus vehicle time).
+pub struct Tlog(Option<TlogWriter>);
 
 impl Tlog {
+    /// No log.
+    pub fn none() -> Self {
+        Tlog(None)
+    }
+
     fn create(path: &Path) -> Result<Self> {
         let w = TlogWriter::create(path)
             .with_context(|| format!("creating the tlog {}", path.display()))?;
@@ -234,21 +322,18 @@ impl Tlog {
         Ok(Tlog(Some(w)))
     }
 
-    fn write(&mut self, frame: &[u8]) {
-        if let Some(w) = self.0.as_mut() {
-            let us = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map(|d| d.as_micros() as u64)
-                .unwrap_or(0);
-            if let Err(e) = w.write(us, frame) {
-                tracing::warn!("tlog write failed, logging stopped: {e}");
-                self.0 = None;
-            }
+    /// Append `frame` stamped `unix_us`.
+    pub fn write(&mut self, unix_us: u64, frame: &[u8]) {
+        if let Some(w) = self.0.as_mut()
+            && let Err(e) = w.write(unix_us, frame)
+        {
+            tracing::warn!("tlog write failed, logging stopped: {e}");
+            self.0 = None;
         }
     }
 
     /// Push the buffered frames to the file (the log protocol is about to read it).
-    fn flush(&mut self) {
+    pub fn flush(&mut self) {
         if let Some(w) = self.0.as_mut()
             && let Err(e) = w.flush()
         {
@@ -256,7 +341,8 @@ impl Tlog {
         }
     }
 
-    fn finish(&mut self, link: &str) -> Result<()> {
+    /// Flush and close.
+    pub fn finish(&mut self, link: &str) -> Result<()> {
         if let Some(mut w) = self.0.take() {
             w.flush().context("flushing the tlog")?;
             tracing::info!("{link} tlog: {} frames written", w.frames());
@@ -269,13 +355,28 @@ impl Tlog {
 /// link's is beside it with `-api` before the extension (one file per link, so each holds one
 /// sequence of our frames and log tools count no false losses).
 fn tlog_paths(args: &RunArgs, instance: u8) -> (PathBuf, PathBuf) {
-    let gcs = args.tlog.clone().unwrap_or_else(|| {
-        let secs = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0);
-        PathBuf::from(format!("logs/chadc-sitl-{secs}-{instance}.tlog"))
-    });
+    let gcs = match &args.tlog {
+        Some(p) if args.vehicles > 1 => {
+            let stem = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            match p.extension() {
+                Some(ext) => {
+                    p.with_file_name(format!("{stem}-{instance}.{}", ext.to_string_lossy()))
+                }
+                None => p.with_file_name(format!("{stem}-{instance}")),
+            }
+        }
+        Some(p) => p.clone(),
+        None => {
+            let secs = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            PathBuf::from(format!("logs/chadc-sitl-{secs}-{instance}.tlog"))
+        }
+    };
     let stem = gcs
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -287,7 +388,7 @@ fn tlog_paths(args: &RunArgs, instance: u8) -> (PathBuf, PathBuf) {
     (gcs, api)
 }
 
-/// Run the live vehicle until Ctrl-C / SIGTERM (or `--duration`).
+/// Run the live vehicle (or `--vehicles N`) until Ctrl-C / SIGTERM (or `--duration`).
 pub fn run(args: RunArgs) -> Result<()> {
     if args.print_params {
         print!("{}", crate::autopilot::params::markdown_table());
@@ -300,14 +401,127 @@ pub fn run(args: RunArgs) -> Result<()> {
         // Colour only on a terminal: logs redirected to files or CI stay plain text.
         .with_ansi(std::io::stderr().is_terminal())
         .try_init();
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
-    rt.block_on(run_async(args))
+    let started = Instant::now();
+    let unix_start_us = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros() as u64)
+        .unwrap_or(0);
+    let n = args.vehicles;
+    let fleet = n > 1;
+    // A plan is read first: its planned home is where the vehicle starts unless --home-* say otherwise.
+    let plan = match &args.mission {
+        Some(path) => Some((path, crate::plan::load(path)?)),
+        None => None,
+    };
+    let plan_home = plan.as_ref().and_then(|(_, p)| p.home);
+    let positions = match &args.positions {
+        Some(p) => {
+            Some(std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)
+        }
+        None => None,
+    };
+    let homes = args.homes(plan_home, positions.as_deref())?;
+    let scenario = match &args.scenario {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
+    };
+    let controller = match &args.controller {
+        Some(name) => Some(name.parse::<crate::control::ControllerKind>()?),
+        None => None,
+    };
+    let mut members = Vec::with_capacity(usize::from(n));
+    for (i, home) in (0..n).zip(homes) {
+        let mut config = args.member_config(i, plan_home)?;
+        config.home = home;
+        // The tlogs' paths are decided first: the vehicle's log protocol serves their directory.
+        let tlog_paths = (!args.no_tlog).then(|| tlog_paths(&args, config.instance));
+        config.tlogs = tlog_paths
+            .iter()
+            .flat_map(|(gcs, api)| [gcs.clone(), api.clone()])
+            .collect();
+        let mut vehicle = Vehicle::new(scenario.as_ref(), &config)?;
+        if let Some(kind) = controller {
+            vehicle
+                .set_param(Param::CtlType, f64::from(kind.ctl_type()))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if let Some((path, plan)) = &plan {
+            let items = plan.items.len();
+            vehicle
+                .preload_plan(plan.clone())
+                .with_context(|| format!("storing the mission of {}", path.display()))?;
+            if i == 0 {
+                tracing::info!(
+                    "mission: {} items from {}{}",
+                    items,
+                    path.display(),
+                    if fleet { " (every vehicle)" } else { "" }
+                );
+            }
+        }
+        let tlogs = match &tlog_paths {
+            None => [Tlog::none(), Tlog::none()],
+            Some((gcs, api)) => [Tlog::create(gcs)?, Tlog::create(api)?],
+        };
+        let who = if fleet {
+            format!("vehicle {i}: ")
+        } else {
+            String::new()
+        };
+        for (name, local, remote) in [
+            ("GCS", config.gcs_local, config.gcs_remote),
+            ("API", config.api_local, config.api_remote),
+        ] {
+            tracing::info!(
+                "{who}{name} link: local udp {local} -> remote udp {remote} (sysid {}, compid 1; replies go to whoever speaks)",
+                config.system_id
+            );
+        }
+        tracing::info!(
+            "{who}landed and disarmed at {:.7}, {:.7}, {:.1} m AMSL; controller {}; speed x{}",
+            config.home.lat_deg,
+            config.home.lon_deg,
+            config.home.alt_amsl_m,
+            crate::control::ControllerKind::from_ctl_type(vehicle.params().i(Param::CtlType))
+                .map(|k| k.name())
+                .unwrap_or("?"),
+            if args.speed.is_finite() {
+                args.speed.to_string()
+            } else {
+                "max".to_owned()
+            }
+        );
+        let station = Station::new(vehicle, &config);
+        members.push(Member {
+            config,
+            station,
+            tlogs,
+        });
+    }
+    let cores = std::thread::available_parallelism()
+        .map(|c| c.get())
+        .unwrap_or(1);
+    let threads = args.threads.unwrap_or(cores).clamp(1, usize::from(n));
+    let opts = FleetOptions {
+        speed: args.speed,
+        end_us: args.duration.map(|d| (d.max(0.0) * 1e6) as u64),
+        stats: args.stats,
+        threads,
+        gcs_shared: args
+            .gcs_local_shared
+            .then(|| members.first().map(|m| m.config.gcs_local))
+            .flatten(),
+        unix_start_us,
+        realtime_priority: (!args.no_realtime).then_some(10),
+        started,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    fleet::run(members, &opts, stop)?;
+    Ok(())
 }
 
-async fn shutdown_signal() {
+/// Ctrl-C or SIGTERM.
+pub(super) async fn shutdown_signal() {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{SignalKind, signal};
@@ -327,235 +541,6 @@ async fn shutdown_signal() {
     {
         let _ = tokio::signal::ctrl_c().await;
     }
-}
-
-async fn run_async(args: RunArgs) -> Result<()> {
-    let started = Instant::now();
-    // A plan is read first: its planned home is where the vehicle starts unless --home-* say otherwise.
-    let plan = match &args.mission {
-        Some(path) => Some((path, crate::plan::load(path)?)),
-        None => None,
-    };
-    let mut config = args.vehicle_config(plan.as_ref().and_then(|(_, p)| p.home))?;
-    // The tlogs' paths are decided first: the vehicle's log protocol serves their directory.
-    let tlog_paths = (!args.no_tlog).then(|| tlog_paths(&args, config.instance));
-    config.tlogs = tlog_paths
-        .iter()
-        .flat_map(|(gcs, api)| [gcs.clone(), api.clone()])
-        .collect();
-    let scenario = match &args.scenario {
-        Some(p) => Some(Scenario::load(p)?),
-        None => None,
-    };
-    let mut vehicle = Vehicle::new(scenario.as_ref(), &config)?;
-    if let Some(name) = &args.controller {
-        let kind: crate::control::ControllerKind = name.parse()?;
-        vehicle
-            .set_param(Param::CtlType, f64::from(kind.ctl_type()))
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    if let Some((path, plan)) = plan {
-        let n = plan.items.len();
-        vehicle
-            .preload_plan(plan)
-            .with_context(|| format!("storing the mission of {}", path.display()))?;
-        tracing::info!(
-            "mission: {} items from {}; home {:.7}, {:.7}, {:.1} m AMSL",
-            n,
-            path.display(),
-            config.home.lat_deg,
-            config.home.lon_deg,
-            config.home.alt_amsl_m
-        );
-    }
-    let bind = |kind: LinkKind, addr: SocketAddr, tlog: Tlog| -> Result<Wire> {
-        let what = link_name(kind);
-        let s = std::net::UdpSocket::bind(addr)
-            .with_context(|| format!("binding the {what} link to {addr}"))?;
-        s.set_nonblocking(true)?;
-        let sender = s
-            .try_clone()
-            .with_context(|| format!("cloning the {what} socket"))?;
-        let socket =
-            UdpSocket::from_std(s).with_context(|| format!("registering the {what} socket"))?;
-        Ok(Wire {
-            kind,
-            socket,
-            sender,
-            tlog,
-            sent: 0,
-            dropped: 0,
-        })
-    };
-    let (tlog_gcs, tlog_api) = match &tlog_paths {
-        None => (Tlog(None), Tlog(None)),
-        Some((gcs, api)) => (Tlog::create(gcs)?, Tlog::create(api)?),
-    };
-    let mut wires = [
-        bind(LinkKind::Gcs, config.gcs_local, tlog_gcs)?,
-        bind(LinkKind::Api, config.api_local, tlog_api)?,
-    ];
-    let mut station = Station::new(vehicle, &config);
-    // First heartbeat (and every stream) at once.
-    transmit(&mut wires, station.tick());
-    let first_frames_ms = started.elapsed().as_secs_f64() * 1e3;
-    for w in &wires {
-        let local = w
-            .socket
-            .local_addr()
-            .map(|a| a.to_string())
-            .unwrap_or_default();
-        tracing::info!(
-            "{} link: local udp {} -> remote udp {} (sysid {}, compid 1; replies go to whoever speaks)",
-            w.name(),
-            local,
-            station.peer(w.kind),
-            config.system_id
-        );
-    }
-    let vehicle = station.vehicle();
-    tracing::info!(
-        "vehicle: landed and disarmed at {:.6}, {:.6}, {:.1} m AMSL; controller {}; speed x{}; first heartbeat sent {:.1} ms after start",
-        config.home.lat_deg,
-        config.home.lon_deg,
-        config.home.alt_amsl_m,
-        crate::control::ControllerKind::from_ctl_type(vehicle.params().i(Param::CtlType))
-            .map(|k| k.name())
-            .unwrap_or("?"),
-        args.speed,
-        first_frames_ms
-    );
-
-    let tick_wall = Duration::from_secs_f64(vehicle.dt_s() / args.speed);
-    let end_us = args.duration.map(|d| (d.max(0.0) * 1e6) as u64);
-    let mut lateness = Lateness::new();
-    let mut epoch = Instant::now();
-    let mut ticks_since_epoch: u64 = 0;
-    let mut next_deadline = epoch + tick_wall;
-    let mut dropped_ticks: u64 = 0;
-    let wall0 = Instant::now();
-    let vt0 = vehicle.time_us();
-    let mut last_stats = Instant::now();
-    let mut buf_gcs = vec![0u8; 65_536];
-    let mut buf_api = vec![0u8; 65_536];
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
-
-    loop {
-        tokio::select! {
-            biased;
-            _ = &mut shutdown => break,
-            _ = tokio::time::sleep_until((next_deadline - EARLY).into()) => {
-                // Every tick due (or due within EARLY), back to back; each one's lateness counts.
-                loop {
-                    let now = Instant::now();
-                    if next_deadline > now + EARLY {
-                        break;
-                    }
-                    lateness.record(now.saturating_duration_since(next_deadline));
-                    if station.take_log_flush_request() {
-                        // The log protocol lists the tlogs on this tick: all they hold so far.
-                        for w in wires.iter_mut() {
-                            w.tlog.flush();
-                        }
-                    }
-                    transmit(&mut wires, station.tick());
-                    ticks_since_epoch += 1;
-                    next_deadline = epoch + tick_wall.mul_f64(ticks_since_epoch as f64 + 1.0);
-                    let now = Instant::now();
-                    if now > next_deadline + MAX_CATCH_UP {
-                        // Far behind (suspended, overloaded): restart the schedule from now.
-                        let behind = now.duration_since(next_deadline);
-                        dropped_ticks += (behind.as_secs_f64() / tick_wall.as_secs_f64()) as u64;
-                        epoch = now;
-                        ticks_since_epoch = 0;
-                        next_deadline = epoch + tick_wall;
-                        tracing::warn!(
-                            "fell {:.0} ms behind real time; schedule restarted",
-                            behind.as_secs_f64() * 1e3
-                        );
-                        break;
-                    }
-                }
-                if end_us.is_some_and(|e| station.vehicle().time_us() >= e) {
-                    break;
-                }
-                if args.stats && last_stats.elapsed() >= Duration::from_secs(10) {
-                    last_stats = Instant::now();
-                    log_stats(&lateness, wall0, vt0, station.vehicle(), args.speed, dropped_ticks);
-                }
-            }
-            // A datagram on one link: handle it, then give the other link one datagram too, so a
-            // flood on one socket can neither starve the other nor (the tick branch comes first)
-            // the vehicle.
-            r = wires[0].socket.recv_from(&mut buf_gcs) => {
-                if let Ok((n, from)) = r {
-                    transmit(&mut wires, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
-                }
-                if let Ok((n, from)) = wires[1].socket.try_recv_from(&mut buf_api) {
-                    transmit(&mut wires, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
-                }
-            }
-            r = wires[1].socket.recv_from(&mut buf_api) => {
-                if let Ok((n, from)) = r {
-                    transmit(&mut wires, station.on_datagram(LinkKind::Api, &buf_api[..n], from));
-                }
-                if let Ok((n, from)) = wires[0].socket.try_recv_from(&mut buf_gcs) {
-                    transmit(&mut wires, station.on_datagram(LinkKind::Gcs, &buf_gcs[..n], from));
-                }
-            }
-        }
-    }
-    if args.stats {
-        log_stats(
-            &lateness,
-            wall0,
-            vt0,
-            station.vehicle(),
-            args.speed,
-            dropped_ticks,
-        );
-    }
-    for w in wires.iter_mut() {
-        w.tlog.finish(w.name())?;
-        let s = station.link(w.kind).stats();
-        tracing::info!(
-            "{} link: {} datagrams / {} frames in, {} frames out, {} dropped (socket full or unreachable)",
-            w.name(),
-            s.rx_datagrams,
-            s.rx_frames,
-            w.sent,
-            w.dropped
-        );
-    }
-    tracing::info!(
-        "stopped at vehicle time {:.1} s",
-        station.vehicle().time_us() as f64 * 1e-6
-    );
-    Ok(())
-}
-
-fn log_stats(
-    lateness: &Lateness,
-    wall0: Instant,
-    vt0: u64,
-    vehicle: &Vehicle,
-    speed: f64,
-    dropped: u64,
-) {
-    let wall_s = wall0.elapsed().as_secs_f64();
-    let vt_s = (vehicle.time_us() - vt0) as f64 * 1e-6;
-    let rtf = if wall_s > 0.0 { vt_s / wall_s } else { 0.0 };
-    tracing::info!(
-        "stats: tick lateness p50 {} us, p99 {} us, max {} us over {} ticks; real-time factor {:.4} (requested {}), {} ticks dropped",
-        lateness.quantile_us(0.5),
-        lateness.quantile_us(0.99),
-        lateness.max_us,
-        lateness.count,
-        rtf,
-        speed,
-        dropped
-    );
 }
 
 #[cfg(test)]
