@@ -135,6 +135,23 @@ fn records(path: &Path) -> Vec<(u64, Vec<u8>)> {
     out
 }
 
+/// The MAVLink frames one after another in `datagram`.
+fn frames_of(datagram: &[u8]) -> Vec<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i + 2 < datagram.len() {
+        let f = &datagram[i..];
+        let len = match f[0] {
+            0xFD => 12 + usize::from(f[1]) + if f[2] & 1 != 0 { 13 } else { 0 },
+            0xFE => 8 + usize::from(f[1]),
+            other => panic!("datagram byte {i} does not start a frame: {other:#x}"),
+        };
+        out.push(f[..len.min(f.len())].to_vec());
+        i += len;
+    }
+    out
+}
+
 /// Every datagram arriving at `sock` until `stop_after` passes with nothing new (bounded by
 /// `limit` overall), each as its bytes.
 fn drain(sock: UdpSocket, quiet: Duration, limit: Duration) -> Vec<Vec<u8>> {
@@ -180,7 +197,9 @@ fn every_frame_logged_as_out_reached_the_wire_from_the_first_one_on() {
         gcs_rx.join().expect("gcs listener"),
         api_rx.join().expect("api listener"),
     ];
-    for (rx, tlog) in received.iter().zip([&path, &api_path]) {
+    for (datagrams, tlog) in received.iter().zip([&path, &api_path]) {
+        // A datagram may carry several frames (the runner packs a tick's frames to one peer).
+        let rx: Vec<Vec<u8>> = datagrams.iter().flat_map(|d| frames_of(d)).collect();
         let out: Vec<Vec<u8>> = records(tlog)
             .into_iter()
             .map(|(_, f)| f)

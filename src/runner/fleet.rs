@@ -35,6 +35,11 @@ pub const RX_BUDGET: u32 = 16;
 const MAX_CATCH_UP: Duration = Duration::from_millis(500);
 /// Frames for another thread's vehicle waiting in its queue (`--gcs-local-shared`).
 const INBOX: usize = 4096;
+/// The largest datagram sent: frames are packed up to this (below a 1500-byte Ethernet MTU
+/// with IP and UDP headers).
+pub const MAX_DATAGRAM: usize = 1400;
+/// At most this many frames per datagram (the shortest frame is 12 bytes).
+const MAX_PACKED: usize = 128;
 /// The longest MAVLink frame (v2, 255-byte payload, signed).
 const MAX_FRAME: usize = 280;
 
@@ -138,24 +143,57 @@ struct Wire {
     budget: u32,
     /// Ticks on which the budget ran out with datagrams waiting.
     budget_stops: u64,
+    /// The datagram being packed (capacity [`MAX_DATAGRAM`], kept: no allocation per tick).
+    pack: Vec<u8>,
+    /// Where each packed frame starts.
+    offsets: [u16; MAX_PACKED],
+    /// Frames packed.
+    packed: usize,
 }
 
 impl Wire {
     /// Log the frames that came in, send the frames to send; a frame is logged only once it went
-    /// out (one that could not be sent is counted as dropped, not logged).
+    /// out (one that could not be sent is counted as dropped, not logged). Frames to the same
+    /// peer are packed into datagrams of at most [`MAX_DATAGRAM`] bytes (MAVLink over UDP allows
+    /// several frames per datagram; every client here reads them all): a 100-vehicle fleet makes
+    /// a fraction of the system calls.
     fn transmit(&mut self, out: &LinkOutput, stamp_us: u64) {
         for f in out.rx_frames() {
             self.tlog.write(stamp_us, f);
         }
+        let dest = out.dest();
         for f in out.tx_frames() {
-            match self.socket.send_to(f, out.dest()) {
-                Ok(_) => {
-                    self.sent += 1;
-                    self.tlog.write(stamp_us, f);
-                }
-                Err(_) => self.dropped += 1,
+            if self.pack.len() + f.len() > MAX_DATAGRAM || self.packed == MAX_PACKED {
+                self.flush_pack(dest, stamp_us);
             }
+            self.offsets[self.packed] = self.pack.len() as u16;
+            self.pack.extend_from_slice(f);
+            self.packed += 1;
         }
+        self.flush_pack(dest, stamp_us);
+    }
+
+    fn flush_pack(&mut self, dest: SocketAddr, stamp_us: u64) {
+        if self.packed == 0 {
+            return;
+        }
+        let n = self.packed as u64;
+        if self.socket.send_to(&self.pack, dest).is_ok() {
+            self.sent += n;
+            for i in 0..self.packed {
+                let start = usize::from(self.offsets[i]);
+                let end = if i + 1 < self.packed {
+                    usize::from(self.offsets[i + 1])
+                } else {
+                    self.pack.len()
+                };
+                self.tlog.write(stamp_us, &self.pack[start..end]);
+            }
+        } else {
+            self.dropped += n;
+        }
+        self.pack.clear();
+        self.packed = 0;
     }
 }
 
@@ -611,6 +649,9 @@ pub fn run(
             pending: true,
             budget: RX_BUDGET,
             budget_stops: 0,
+            pack: Vec::with_capacity(MAX_DATAGRAM),
+            offsets: [0; MAX_PACKED],
+            packed: 0,
         };
         let mut wires = [
             wire(LinkKind::Gcs, gcs, shared_socket.is_some(), tlog_gcs),
