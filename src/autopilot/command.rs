@@ -155,6 +155,9 @@ pub enum VehicleCommand {
         /// Param 1.
         first_item: Option<u16>,
     },
+    /// A HEARTBEAT from a ground station (MAV_TYPE_GCS): the data link is alive (COM_DL_LOSS_T).
+    /// No ACK.
+    GcsHeartbeat,
 }
 
 /// The result of a command, mapped 1:1 onto MAV_RESULT by the link.

@@ -14,13 +14,16 @@
 pub mod command;
 pub mod commander;
 pub mod events;
+pub mod failsafe;
 pub mod gain_table;
+pub mod geofence;
 pub mod land_detector;
 pub mod mission_exec;
 pub mod mode;
 pub mod mode_state;
 pub mod offboard;
 pub mod params;
+pub mod rtl;
 
 pub use command::{CommandOutcome, CommandResult, VehicleCommand};
 pub use commander::{Autopilot, DriveRequest, VehicleView};

@@ -12,14 +12,19 @@ use super::events::{AutopilotEvent, EventQueue};
 use super::mission_exec::{MissionSetpoint, SetpointKind};
 use super::mode::FlightMode;
 
-/// Return's phases: climb to RTL_RETURN_ALT, fly home, land.
+/// Return's phases (`autopilot::rtl` chooses where and how): climb to the return altitude,
+/// fly to the destination along the planned path, come down to RTL_DESCEND_ALT and wait
+/// RTL_LAND_DELAY, land.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReturnPhase {
     /// Climbing (or holding the height if above the return altitude).
     Climb,
-    /// Flying home at the return altitude.
+    /// Flying to the destination at the return altitude.
     Cruise,
-    /// Descending at home and landing.
+    /// Coming down to RTL_DESCEND_ALT over the destination (or its approach) and waiting
+    /// RTL_LAND_DELAY there.
+    Loiter,
+    /// Descending at the destination and landing.
     Descend,
 }
 

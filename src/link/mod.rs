@@ -654,6 +654,10 @@ impl Link {
             return;
         }
         match m {
+            // A ground station's heartbeat keeps the data link alive (COM_DL_LOSS_T, NAV_DLL_ACT).
+            MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
+                api.command(VehicleCommand::GcsHeartbeat);
+            }
             MavMessage::SET_MODE(d) if d.target_system == self.system_id => {
                 if d.base_mode.bits() & 1 == 0 {
                     self.send_statustext_everywhere(

@@ -19,6 +19,7 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::LandedState;
+use crate::autopilot::geofence::FenceStatus;
 use crate::frames::{self, Geodetic};
 use crate::sensors::{GpsFix, SensorOutputs};
 
@@ -34,6 +35,7 @@ pub mod id {
     pub const VFR_HUD: u32 = 74;
     pub const ALTITUDE: u32 = 141;
     pub const BATTERY_STATUS: u32 = 147;
+    pub const FENCE_STATUS: u32 = 162;
     pub const AUTOPILOT_VERSION: u32 = 148;
     pub const WIND_COV: u32 = 231;
     pub const HOME_POSITION: u32 = 242;
@@ -128,6 +130,16 @@ pub struct VehicleStatus {
     pub battery_remaining: f64,
     /// Consumed charge (mAh).
     pub battery_used_mah: f64,
+    /// Cells in series (BAT1_N_CELLS, at most 14 reported).
+    pub battery_cells: u8,
+    /// MAV_BATTERY_CHARGE_STATE (1 OK, 2 low, 3 critical, 4 emergency).
+    pub battery_charge_state: u8,
+    /// Time until empty at the present draw (s; 0 unknown).
+    pub battery_time_remaining_s: i32,
+    /// The geofence's report (FENCE_STATUS).
+    pub fence: FenceStatus,
+    /// A failsafe action is in force (HEARTBEAT system_status CRITICAL).
+    pub failsafe: bool,
     /// True wind, mean + turbulence (m/s, NED).
     pub wind_ned_mps: Vector3<f64>,
     /// Mean (gust) wind (m/s, NED).
@@ -200,6 +212,11 @@ impl Default for VehicleStatus {
             battery_a: 0.0,
             battery_remaining: 1.0,
             battery_used_mah: 0.0,
+            battery_cells: 4,
+            battery_charge_state: 1,
+            battery_time_remaining_s: 0,
+            fence: FenceStatus::default(),
+            failsafe: false,
             wind_ned_mps: Vector3::zeros(),
             wind_mean_ned_mps: Vector3::zeros(),
             d_true: [0.0; 9],
@@ -289,6 +306,8 @@ impl Scheduler {
             (id::VFR_HUD, 4.0, 10.0),
             (id::ALTITUDE, 1.0, 10.0),
             (id::BATTERY_STATUS, 0.5, 0.5),
+            // Sent only while a fence is in force (PX4 streams it at 1 Hz on both profiles).
+            (id::FENCE_STATUS, 1.0, 1.0),
             (id::WIND_COV, 5.0, 5.0),
             (id::DEBUG_VECT, 10.0, 10.0),
             (id::NAMED_VALUE_FLOAT, 10.0, 10.0),
@@ -396,6 +415,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::VFR_HUD => each(&vfr_hud(st)),
         id::ALTITUDE => each(&altitude(st)),
         id::BATTERY_STATUS => each(&battery_status(st)),
+        id::FENCE_STATUS if st.fence.enabled => each(&fence_status(st)),
         id::WIND_COV => each(&wind_cov(st)),
         id::AUTOPILOT_VERSION => each(&autopilot_version(st)),
         id::HIGHRES_IMU => each(&highres_imu(st)),
@@ -505,7 +525,7 @@ pub fn base_mode(custom_mode: u32, armed: bool) -> MavModeFlag {
 /// HEARTBEAT with base_mode set explicitly (never from the crate's DEFAULT, which says armed).
 pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     let base = base_mode(st.custom_mode, st.armed);
-    let status = if st.crashed {
+    let status = if st.crashed || (st.armed && st.failsafe) {
         MavState::MAV_STATE_CRITICAL
     } else if st.armed {
         MavState::MAV_STATE_ACTIVE
@@ -1026,10 +1046,24 @@ fn estimator_status(st: &VehicleStatus) -> MavMessage {
 }
 
 fn battery_status(st: &VehicleStatus) -> MavMessage {
-    // A 4S pack: four equal cells, the rest unused (65535).
-    let cell_mv = (st.battery_v * 1000.0 / 4.0).round().clamp(0.0, 65534.0) as u16;
+    // BAT1_N_CELLS equal cells (the first ten in `voltages`, the rest in `voltages_ext`), the
+    // others unused (65535 / 0).
+    let cells = usize::from(st.battery_cells.clamp(1, 14));
+    let cell_mv = (st.battery_v * 1000.0 / cells as f64)
+        .round()
+        .clamp(0.0, 65534.0) as u16;
     let mut voltages = [u16::MAX; 10];
-    voltages[..4].fill(cell_mv);
+    voltages[..cells.min(10)].fill(cell_mv);
+    let mut voltages_ext = [0u16; 4];
+    if cells > 10 {
+        voltages_ext[..cells - 10].fill(cell_mv);
+    }
+    let charge_state = match st.battery_charge_state {
+        2 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+        3 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+        4 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+        _ => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+    };
     MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
         current_consumed: st.battery_used_mah.round() as i32,
         energy_consumed: -1,
@@ -1040,11 +1074,34 @@ fn battery_status(st: &VehicleStatus) -> MavMessage {
         battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
         mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
         battery_remaining: (st.battery_remaining * 100.0).round().clamp(0.0, 100.0) as i8,
-        time_remaining: 0,
-        charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
-        voltages_ext: [0; 4],
+        time_remaining: st.battery_time_remaining_s.max(0),
+        charge_state,
+        voltages_ext,
         mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
         fault_bitmask: MavBatteryFault::empty(),
+    })
+}
+
+/// FENCE_STATUS: breached now, breaches since boot, the last one's type and time; the
+/// mitigation is the failsafe in force (MAV_FENCE_MITIGATE 2 VEL_LIMIT is not flown here: 1
+/// NONE or 0 UNKNOWN).
+fn fence_status(st: &VehicleStatus) -> MavMessage {
+    let f = &st.fence;
+    MavMessage::FENCE_STATUS(FENCE_STATUS_DATA {
+        breach_time: f.breach_time_ms,
+        breach_count: f.breach_count,
+        breach_status: u8::from(f.breached),
+        breach_type: match f.breach_type {
+            1 => FenceBreach::FENCE_BREACH_MINALT,
+            2 => FenceBreach::FENCE_BREACH_MAXALT,
+            3 => FenceBreach::FENCE_BREACH_BOUNDARY,
+            _ => FenceBreach::FENCE_BREACH_NONE,
+        },
+        breach_mitigation: if f.failsafe_engaged {
+            FenceMitigate::FENCE_MITIGATE_UNKNOWN
+        } else {
+            FenceMitigate::FENCE_MITIGATE_NONE
+        },
     })
 }
 

@@ -2,6 +2,7 @@
 //! effectiveness, limits, lag), ground contact and RK4. Knows nothing of controllers,
 //! disturbance models, sockets or time beyond `dt`.
 
+pub mod battery;
 pub mod dynamics;
 pub mod ground;
 pub mod params;

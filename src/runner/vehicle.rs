@@ -25,17 +25,48 @@ use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
 use crate::link::telemetry::TargetStatus;
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
 use crate::plant::RotorConfig;
+use crate::plant::battery::{self, Battery, BatteryConfig};
 use crate::runner::logs::TlogDir;
 use crate::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::{Drive, Sim};
 
-/// Battery model: a 4S 5 Ah LiPo drawing current with thrust; it never drops below half
-/// charge (as PX4 SITL's SIM_BAT_MIN_PCT), so long sessions keep flying.
-const BATTERY_MAH: f64 = 5000.0;
-const BATTERY_MIN: f64 = 0.5;
-/// Current at hover (A) and idle (A).
-const HOVER_CURRENT_A: f64 = 18.0;
-const IDLE_CURRENT_A: f64 = 0.5;
+/// The battery model's settings from the parameters (BAT1_*, BAT_*_THR, SIM_BAT_*).
+fn battery_config(p: &ParamTable) -> BatteryConfig {
+    BatteryConfig {
+        capacity_mah: p.f(Param::Bat1Capacity),
+        n_cells: p.i(Param::Bat1NCells).max(1) as u32,
+        v_charged: p.f(Param::Bat1VCharged),
+        v_empty: p.f(Param::Bat1VEmpty),
+        r_internal_ohm: p.f(Param::Bat1RInternal),
+        low_thr: p.f(Param::BatLowThr),
+        crit_thr: p.f(Param::BatCritThr),
+        emergen_thr: p.f(Param::BatEmergenThr),
+        min_remaining: p.f(Param::SimBatMinPct) / 100.0,
+        drain_factor: p.f(Param::SimBatDrainF),
+    }
+}
+
+/// Cross-parameter checks of the battery rows (each row's own range is the table's).
+fn check_battery(p: &ParamTable) -> Result<(), String> {
+    if p.f(Param::Bat1VCharged) <= p.f(Param::Bat1VEmpty) {
+        return Err(format!(
+            "BAT1_V_CHARGED ({}) must be above BAT1_V_EMPTY ({})",
+            p.f(Param::Bat1VCharged),
+            p.f(Param::Bat1VEmpty)
+        ));
+    }
+    if !(p.f(Param::BatLowThr) > p.f(Param::BatCritThr)
+        && p.f(Param::BatCritThr) > p.f(Param::BatEmergenThr))
+    {
+        return Err(format!(
+            "BAT_LOW_THR ({}) > BAT_CRIT_THR ({}) > BAT_EMERGEN_THR ({}) must hold",
+            p.f(Param::BatLowThr),
+            p.f(Param::BatCritThr),
+            p.f(Param::BatEmergenThr)
+        ));
+    }
+    Ok(())
+}
 
 /// The live vehicle. See the module docs.
 pub struct Vehicle {
@@ -47,7 +78,7 @@ pub struct Vehicle {
     /// The scenario's disturbance schedule, applied when the controller first engages.
     pending_wind: Option<WindConfig>,
     pending_failures: Vec<FailureConfig>,
-    battery_used_mah: f64,
+    battery: Battery,
     /// Stored plans and transfers (shared by both links).
     mission: MissionProtocol,
     /// The autopilot's events not yet taken by the station ([`Vehicle::take_events`]).
@@ -114,6 +145,7 @@ impl Vehicle {
             sim.params().gravity_mps2,
         ));
         let autopilot = Autopilot::new(config.home);
+        let battery = Battery::new(battery_config(&params));
         let status = VehicleStatus {
             home: config.home,
             custom_mode: autopilot.mode().custom_mode(),
@@ -127,7 +159,7 @@ impl Vehicle {
             hover_thrust_n,
             pending_wind,
             pending_failures,
-            battery_used_mah: 0.0,
+            battery,
             mission: MissionProtocol::new(Peer {
                 system_id: config.system_id,
                 component_id: COMPONENT_ID,
@@ -192,6 +224,8 @@ impl Vehicle {
             crashed: snap.crashed,
             hover_thrust_n: self.hover_thrust_n,
             thrust_n: snap.u_cmd[0],
+            battery_warning: self.battery.state().warning,
+            flight_time_left_s: self.battery.state().time_remaining_s,
         }
     }
 
@@ -222,6 +256,27 @@ impl Vehicle {
                     self.autopilot
                         .load_mission(self.mission.mission(), &self.params);
                 }
+                MissionEvent::Replaced {
+                    mission_type: MissionType::Fence,
+                    ..
+                }
+                | MissionEvent::Cleared {
+                    mission_type: MissionType::Fence,
+                } => {
+                    let _ = self
+                        .autopilot
+                        .load_fence(self.mission.items(MissionType::Fence));
+                }
+                MissionEvent::Replaced {
+                    mission_type: MissionType::Rally,
+                    ..
+                }
+                | MissionEvent::Cleared {
+                    mission_type: MissionType::Rally,
+                } => {
+                    self.autopilot
+                        .load_rally(self.mission.items(MissionType::Rally));
+                }
                 MissionEvent::SetCurrent { seq, reset_jumps } => {
                     self.autopilot.mission_set_current(seq, reset_jumps)
                 }
@@ -249,11 +304,11 @@ impl Vehicle {
                 self.sim.tick(Drive::Closed(&r));
             }
         }
-        let u1 = self.sim.snapshot().u_actual[0];
-        let current =
-            IDLE_CURRENT_A + HOVER_CURRENT_A * (u1 / self.hover_thrust_n).max(0.0).powf(1.5);
-        self.battery_used_mah += current * dt / 3.6;
-        self.status.battery_a = current;
+        let power_w = battery::electrical_power_w(
+            &self.sim.rotor_speeds_radps(),
+            self.sim.params().drag_coeff_nms2,
+        );
+        self.battery.step(power_w, dt);
         self.refresh_status();
     }
 
@@ -291,10 +346,17 @@ impl Vehicle {
         s.s_h = snap.diag.s_h;
         s.rotor_effectiveness = self.sim.rotor_effectiveness();
         s.ctl_type = snap.controller.ctl_type();
-        let remaining = (1.0 - self.battery_used_mah / BATTERY_MAH).max(BATTERY_MIN);
-        s.battery_remaining = remaining;
-        s.battery_used_mah = self.battery_used_mah;
-        s.battery_v = 4.0 * (3.5 + 0.7 * remaining) - 0.01 * s.battery_a;
+        let b = self.battery.state();
+        s.battery_v = b.voltage_v;
+        s.battery_a = b.current_a;
+        s.battery_remaining = b.remaining;
+        s.battery_used_mah = b.used_mah;
+        s.battery_cells = self.battery.config().n_cells.min(14) as u8;
+        s.battery_charge_state = b.warning.charge_state();
+        s.battery_time_remaining_s = b.time_remaining_s.map_or(0, |t| t.min(1e6) as i32);
+        let fence = self.autopilot.fence_status();
+        s.fence = fence;
+        s.failsafe = fence.failsafe_engaged;
         // Sensors (a feed at an unchanged time is a no-op), rotor outputs, the setpoint.
         self.sensors.feed(&Truth {
             time_us: s.time_us,
@@ -384,6 +446,11 @@ impl Vehicle {
                 );
             }
             SimDragEn => self.sim.set_drag(self.params.i(SimDragEn) != 0),
+            Bat1Capacity | Bat1NCells | Bat1VCharged | Bat1VEmpty | Bat1RInternal | BatLowThr
+            | BatCritThr | BatEmergenThr | SimBatMinPct | SimBatDrainF => {
+                check_battery(&self.params)?;
+                self.battery.set_config(battery_config(&self.params));
+            }
             SimMot1Eff | SimMot2Eff | SimMot3Eff | SimMot4Eff => self.apply_rotors(),
             _ if crate::sensors::params::is_sensor_param(p) => {
                 let g = self.sim.params().gravity_mps2;

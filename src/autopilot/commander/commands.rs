@@ -24,7 +24,24 @@ impl Autopilot {
         params: &ParamTable,
     ) -> CommandOutcome {
         self.view = *view;
+        if matches!(
+            cmd,
+            VehicleCommand::Land { .. }
+                | VehicleCommand::Takeoff { .. }
+                | VehicleCommand::ReturnToLaunch
+                | VehicleCommand::SetMode { .. }
+                | VehicleCommand::SetFlightMode(_)
+                | VehicleCommand::Reposition { .. }
+                | VehicleCommand::MissionStart { .. }
+        ) {
+            // A mode the user asks for (accepted or not, PX4 treats the request as a takeover).
+            self.user_took_over();
+        }
         match cmd {
+            VehicleCommand::GcsHeartbeat => {
+                self.gcs_heartbeat();
+                CommandOutcome::ACCEPTED
+            }
             VehicleCommand::ArmDisarm { arm, force } => self.arm_disarm(arm, force),
             VehicleCommand::Takeoff { alt_m, yaw_ned_rad } => {
                 self.takeoff(alt_m, yaw_ned_rad, params)
@@ -46,7 +63,7 @@ impl Autopilot {
                 speed_mps,
                 yaw_ned_rad,
                 target,
-            } => self.reposition(speed_mps, yaw_ned_rad, target),
+            } => self.reposition(speed_mps, yaw_ned_rad, target, params),
             VehicleCommand::ChangeSpeed { kind, speed_mps } => {
                 self.change_speed(kind, speed_mps, params)
             }
@@ -201,6 +218,7 @@ impl Autopilot {
         speed_mps: Option<f64>,
         yaw_ned_rad: Option<f64>,
         target: GlobalTarget,
+        params: &ParamTable,
     ) -> CommandOutcome {
         if !self.airborne() {
             return CommandOutcome::rejected("Reposition rejected: not flying");
@@ -228,6 +246,10 @@ impl Autopilot {
         }
         if goal_nwu.z < 0.0 {
             return CommandOutcome::denied("Reposition denied: altitude below home (the ground)");
+        }
+        if !self.fence_allows(goal_nwu, params) {
+            // PX4's navigator ignores it with this text; refused here so the client knows.
+            return CommandOutcome::denied("Reposition is outside geofence");
         }
         if let Some(s) = speed_mps
             && s > 0.0

@@ -10,7 +10,7 @@ use super::{
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
-use crate::autopilot::mode_state::{Entry, ModeState, ReturnPhase};
+use crate::autopilot::mode_state::{Entry, ModeState};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::control::reference::ReferenceLimits;
 use crate::frames;
@@ -26,15 +26,7 @@ impl Autopilot {
                 self.refgen
                     .set_position_target(Vector3::new(here.x, here.y, t.height_m));
             }
-            ModeState::Return(_) => {
-                if let Some(r) = self.mode.return_mut() {
-                    r.phase = ReturnPhase::Climb;
-                }
-                let here = self.refgen.braking_point();
-                let z = here.z.max(params.f(Param::RtlReturnAlt));
-                self.refgen
-                    .set_position_target(Vector3::new(here.x, here.y, z));
-            }
+            ModeState::Return(_) => self.enter_return(params),
             ModeState::Offboard => {
                 if let Some(o) = self.offboard.last() {
                     o.apply(&mut self.refgen);
@@ -135,26 +127,7 @@ impl Autopilot {
                 }
             }
             ModeState::Land => self.descend(view, params),
-            ModeState::Return(r) => match r.phase {
-                ReturnPhase::Climb => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Cruise;
-                        }
-                        let z = self.refgen.current().pos_m.z;
-                        self.refgen.set_position_target(Vector3::new(0.0, 0.0, z));
-                    }
-                }
-                ReturnPhase::Cruise => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Descend;
-                        }
-                        self.say(Severity::Info, "Return: landing at home");
-                    }
-                }
-                ReturnPhase::Descend => self.descend(view, params),
-            },
+            ModeState::Return(r) => self.step_return(view, params, r.phase),
             ModeState::Offboard => {
                 if !self
                     .offboard
@@ -219,7 +192,7 @@ impl Autopilot {
 
     /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,
     /// MPC_LAND_SPEED for the last [`LAND_SLOW_HEIGHT_M`]; the land detector ends it.
-    fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
+    pub(super) fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
         let v = if view.pos_m.z > LAND_SLOW_HEIGHT_M {
             params.f(Param::MpcZVelMaxDn)
         } else {

@@ -30,6 +30,8 @@ use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod return_flight;
+mod safety;
 #[cfg(test)]
 mod tests;
 
@@ -65,6 +67,10 @@ pub struct VehicleView {
     pub hover_thrust_n: f64,
     /// Collective thrust U1 commanded at the last step (N; the land detector's "low thrust").
     pub thrust_n: f64,
+    /// The battery's warning level (BAT_*_THR).
+    pub battery_warning: crate::plant::battery::BatteryWarning,
+    /// Flight time the battery has left at the present draw (s), if known.
+    pub flight_time_left_s: Option<f64>,
 }
 
 /// How to drive the rotors this tick (mirrors `sim::Drive`).
@@ -110,6 +116,8 @@ pub struct Autopilot {
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
     events: EventQueue,
+    /// Geofence, rally points, the return's plan and the failsafes (`safety.rs`).
+    safety: safety::Safety,
 }
 
 impl Autopilot {
@@ -134,6 +142,7 @@ impl Autopilot {
             crashed: false,
             view: VehicleView::default(),
             events: EventQueue::new(),
+            safety: safety::Safety::default(),
         }
     }
 
@@ -267,6 +276,7 @@ impl Autopilot {
         };
         self.mission = MissionExecutor::new(config, self.home);
         self.mission.load(items);
+        self.safety.route = crate::autopilot::rtl::MissionRoute::from_items(items, &self.home);
         if let Some(m) = self.mode.mission_mut() {
             m.setpoint = None;
             self.change_mode(
@@ -322,6 +332,7 @@ impl Autopilot {
                 self.disarm("Disarmed after crash");
             }
         }
+        self.step_safety(view, params);
         if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }

@@ -283,7 +283,7 @@ mod tests {
         let sys = find("SYS_FAILURE_EN");
         assert_eq!(sys["type"], "Int32");
         assert_eq!(sys["default"], 1);
-        let bat = find("BAT_LOW_THR");
+        let bat = find("SENS_EN_GPSSIM");
         assert_eq!(bat["rebootRequired"], true);
         assert!(
             bat["longDesc"]
