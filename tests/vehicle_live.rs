@@ -123,7 +123,13 @@ fn heartbeat_params_and_unknown_commands() {
     assert!(done.is_some(), "got {} of {count}", seen.len());
     assert_eq!(seen.iter().copied().max(), Some(count - 1));
 
-    // QGC's SET_MODE message: no ACK, the next heartbeat shows Position.
+    // QGC's SET_MODE message: no ACK, the next heartbeat shows Position (a stick mode: with
+    // manual control present, QGC's virtual joystick sending MANUAL_CONTROL).
+    v.send(&MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        z: 500,
+        target: 1,
+        ..MANUAL_CONTROL_DATA::default()
+    }));
     #[allow(deprecated)]
     v.send(&MavMessage::SET_MODE(SET_MODE_DATA {
         custom_mode: 0x0003_0000,

@@ -7,6 +7,7 @@
 
 use nalgebra::Vector3;
 
+use super::manual::Sticks;
 use super::mode::FlightMode;
 
 /// Commanded targets (takeoff, reposition, offboard positions) more than this far above home
@@ -75,6 +76,18 @@ pub struct OffboardSetpoint {
 }
 
 /// Speed kinds of MAV_CMD_DO_CHANGE_SPEED param 1.
+/// A SET_ATTITUDE_TARGET in MAVLink's conventions, its `type_mask` applied: `None` is ignored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeSetpoint {
+    /// Attitude quaternion `(w, x, y, z)`, FRD body in NED (not ignored: ATTITUDE_IGNORE clear).
+    pub q_ned: Option<[f64; 4]>,
+    /// Body rates (rad/s, FRD), each unless its BODY_*_RATE_IGNORE bit is set.
+    pub body_rates_frd_radps: [Option<f64>; 3],
+    /// Normalised collective thrust 0..1 (`thrust`, or `-thrust_body[2]` with THRUST_BODY_SET),
+    /// unless THROTTLE_IGNORE.
+    pub thrust: Option<f64>,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SpeedKind {
     /// 0 airspeed (treated as ground speed: the vehicle has no airspeed sensor).
@@ -151,6 +164,10 @@ pub enum VehicleCommand {
     /// An offboard setpoint (SET_POSITION_TARGET_*): no ACK.
     Offboard(OffboardSetpoint),
     /// MAV_CMD_MISSION_START (300): start (or resume) the mission, from `first_item` if given.
+    /// MANUAL_CONTROL: the sticks (RC over MAVLink).
+    ManualControl(Sticks),
+    /// SET_ATTITUDE_TARGET: an offboard attitude or body-rate setpoint.
+    OffboardAttitude(AttitudeSetpoint),
     MissionStart {
         /// Param 1.
         first_item: Option<u16>,

@@ -16,6 +16,7 @@ pub mod commander;
 pub mod events;
 pub mod gain_table;
 pub mod land_detector;
+pub mod manual;
 pub mod mission_exec;
 pub mod mode;
 pub mod mode_state;

@@ -3,8 +3,16 @@
 //! Owns the mapping between our [`FlightMode`] and PX4's `(main_mode, sub_mode)` pair packed as
 //! `custom_mode = main << 16 | sub << 24`. Never touches the wire or the vehicle state.
 
+/// PX4 main mode MANUAL.
+pub const PX4_MAIN_MANUAL: u8 = 1;
+/// PX4 main mode ALTCTL.
+pub const PX4_MAIN_ALTCTL: u8 = 2;
 /// PX4 main modes used here (`px4_custom_mode.h`).
 pub const PX4_MAIN_POSCTL: u8 = 3;
+/// PX4 main mode ACRO.
+pub const PX4_MAIN_ACRO: u8 = 5;
+/// PX4 main mode STABILIZED.
+pub const PX4_MAIN_STABILIZED: u8 = 7;
 /// PX4 main mode AUTO.
 pub const PX4_MAIN_AUTO: u8 = 4;
 /// PX4 main mode OFFBOARD.
@@ -20,11 +28,20 @@ pub const PX4_AUTO_RTL: u8 = 5;
 /// AUTO.LAND.
 pub const PX4_AUTO_LAND: u8 = 6;
 
-/// A flight mode with PX4 semantics. There is no RC, so Position holds position like Hold.
+/// A flight mode with PX4 semantics. The stick modes (Position, Altitude, Stabilized, Manual,
+/// Acro) need manual control (MANUAL_CONTROL: `super::manual`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FlightMode {
-    /// POSCTL: without sticks it holds the current position.
+    /// POSCTL: sticks command horizontal velocity, climb rate and yaw rate; centred, it holds.
     Position,
+    /// ALTCTL: sticks command tilt, climb rate and yaw rate; centred throttle holds the altitude.
+    Altitude,
+    /// STABILIZED: sticks command tilt and yaw rate, the throttle the thrust.
+    Stabilized,
+    /// MANUAL: on a multicopter PX4 flies it as Stabilized.
+    Manual,
+    /// ACRO: sticks command body rates, the throttle the thrust.
+    Acro,
     /// AUTO.LOITER: hold position.
     Hold,
     /// AUTO.TAKEOFF: climb to the takeoff altitude, then Hold.
@@ -44,6 +61,10 @@ impl FlightMode {
     pub fn px4_modes(self) -> (u8, u8) {
         match self {
             FlightMode::Position => (PX4_MAIN_POSCTL, 0),
+            FlightMode::Altitude => (PX4_MAIN_ALTCTL, 0),
+            FlightMode::Stabilized => (PX4_MAIN_STABILIZED, 0),
+            FlightMode::Manual => (PX4_MAIN_MANUAL, 0),
+            FlightMode::Acro => (PX4_MAIN_ACRO, 0),
             FlightMode::Hold => (PX4_MAIN_AUTO, PX4_AUTO_LOITER),
             FlightMode::Takeoff => (PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF),
             FlightMode::Land => (PX4_MAIN_AUTO, PX4_AUTO_LAND),
@@ -64,6 +85,10 @@ impl FlightMode {
     pub fn from_px4(main: u8, sub: u8) -> Option<Self> {
         match (main, sub) {
             (PX4_MAIN_POSCTL, 0) => Some(FlightMode::Position),
+            (PX4_MAIN_ALTCTL, 0) => Some(FlightMode::Altitude),
+            (PX4_MAIN_STABILIZED, 0) => Some(FlightMode::Stabilized),
+            (PX4_MAIN_MANUAL, 0) => Some(FlightMode::Manual),
+            (PX4_MAIN_ACRO, 0) => Some(FlightMode::Acro),
             (PX4_MAIN_AUTO, PX4_AUTO_LOITER) => Some(FlightMode::Hold),
             (PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF) => Some(FlightMode::Takeoff),
             (PX4_MAIN_AUTO, PX4_AUTO_LAND) => Some(FlightMode::Land),
@@ -75,12 +100,12 @@ impl FlightMode {
     }
 
     /// Why PX4 mode `(main, sub)` is refused here (when [`FlightMode::from_px4`] is `None`):
-    /// the manual modes need RC, other PX4 modes are not implemented, and anything else is not
-    /// a PX4 mode at all (`px4_custom_mode.h`).
+    /// some PX4 modes are not implemented, and anything else is not a PX4 mode at all
+    /// (`px4_custom_mode.h`).
     pub fn refusal(main: u8, sub: u8) -> &'static str {
         match (main, sub) {
-            // MANUAL, ALTCTL, ACRO, STABILIZED, RATTITUDE.
-            (1 | 2 | 5 | 7 | 8, _) => "Mode denied: manual modes need RC (this vehicle has none)",
+            // RATTITUDE (older PX4).
+            (8, _) => "Mode denied: this PX4 mode is not implemented here",
             // POSCTL.ORBIT / SLOW; AUTO.READY, FOLLOW_TARGET, PRECLAND, VTOL_TAKEOFF; TERMINATION.
             (PX4_MAIN_POSCTL, 1 | 2) | (PX4_MAIN_AUTO, 1 | 8 | 9 | 10) | (10, _) => {
                 "Mode denied: this PX4 mode is not implemented here"
@@ -97,10 +122,27 @@ impl FlightMode {
         Self::from_px4(main, sub)
     }
 
+    /// A stick mode: entered only with manual control present (PX4's "manual control"
+    /// mode requirement).
+    pub fn needs_manual_control(self) -> bool {
+        matches!(
+            self,
+            FlightMode::Position
+                | FlightMode::Altitude
+                | FlightMode::Stabilized
+                | FlightMode::Manual
+                | FlightMode::Acro
+        )
+    }
+
     /// The QGC / MAVSDK display name.
     pub fn name(self) -> &'static str {
         match self {
             FlightMode::Position => "Position",
+            FlightMode::Altitude => "Altitude",
+            FlightMode::Stabilized => "Stabilized",
+            FlightMode::Manual => "Manual",
+            FlightMode::Acro => "Acro",
             FlightMode::Hold => "Hold",
             FlightMode::Takeoff => "Takeoff",
             FlightMode::Land => "Land",
@@ -137,10 +179,14 @@ mod tests {
         assert_eq!(FlightMode::Land.custom_mode(), 0x0604_0000);
         assert_eq!(FlightMode::Return.custom_mode(), 0x0504_0000);
         assert_eq!(FlightMode::Offboard.custom_mode(), 0x0006_0000);
+        assert_eq!(FlightMode::Altitude.custom_mode(), 0x0002_0000);
+        assert_eq!(FlightMode::Stabilized.custom_mode(), 0x0007_0000);
+        assert_eq!(FlightMode::Manual.custom_mode(), 0x0001_0000);
+        assert_eq!(FlightMode::Acro.custom_mode(), 0x0005_0000);
     }
 
     #[test]
-    fn custom_mode_round_trips_and_rejects_manual_modes() {
+    fn custom_mode_round_trips_and_rejects_unknown_modes() {
         for m in [
             FlightMode::Position,
             FlightMode::Hold,
@@ -149,15 +195,21 @@ mod tests {
             FlightMode::Return,
             FlightMode::Mission,
             FlightMode::Offboard,
+            FlightMode::Altitude,
+            FlightMode::Stabilized,
+            FlightMode::Manual,
+            FlightMode::Acro,
         ] {
             assert_eq!(FlightMode::from_custom_mode(m.custom_mode()), Some(m));
             let (a, b) = m.px4_modes();
             assert_eq!(FlightMode::from_px4(a, b), Some(m));
         }
-        assert_eq!(FlightMode::from_px4(1, 0), None); // MANUAL
+        assert_eq!(FlightMode::from_px4(8, 0), None); // RATTITUDE
         assert_eq!(FlightMode::from_px4(4, 1), None); // AUTO.READY
-        assert_eq!(FlightMode::from_custom_mode(0x0001_0000), None);
-        assert!(FlightMode::refusal(1, 0).contains("need RC"));
+        assert_eq!(FlightMode::from_custom_mode(0x0008_0000), None);
+        assert!(FlightMode::refusal(8, 0).contains("not implemented"));
+        assert!(FlightMode::Altitude.needs_manual_control());
+        assert!(!FlightMode::Hold.needs_manual_control());
         assert!(FlightMode::refusal(PX4_MAIN_AUTO, 9).contains("not implemented"));
         assert!(FlightMode::refusal(0x7f, 0).contains("not a PX4 mode"));
         assert!(FlightMode::refusal(PX4_MAIN_AUTO, 0).contains("not a PX4 mode"));

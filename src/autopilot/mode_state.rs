@@ -44,11 +44,27 @@ pub struct MissionModeState {
     pub setpoint: Option<MissionSetpoint>,
 }
 
+/// The stick modes flown on the attitude law (their state is the commander's
+/// `super::manual::AttitudeModeState`, reset on entry).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StickMode {
+    /// ALTCTL.
+    Altitude,
+    /// STABILIZED.
+    Stabilized,
+    /// MANUAL (flown as Stabilized).
+    Manual,
+    /// ACRO.
+    Acro,
+}
+
 /// A flight mode and the data it carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ModeState {
-    /// POSCTL: hold the current position (no sticks).
+    /// POSCTL: the sticks move the reference; centred, it holds.
     Position,
+    /// Altitude, Stabilized, Manual, Acro: the sticks fly the attitude law.
+    Stick(StickMode),
     /// AUTO.LOITER.
     Hold,
     /// AUTO.TAKEOFF.
@@ -85,6 +101,10 @@ impl ModeState {
     pub fn mode(&self) -> FlightMode {
         match self {
             ModeState::Position => FlightMode::Position,
+            ModeState::Stick(StickMode::Altitude) => FlightMode::Altitude,
+            ModeState::Stick(StickMode::Stabilized) => FlightMode::Stabilized,
+            ModeState::Stick(StickMode::Manual) => FlightMode::Manual,
+            ModeState::Stick(StickMode::Acro) => FlightMode::Acro,
             ModeState::Hold => FlightMode::Hold,
             ModeState::Takeoff(_) => FlightMode::Takeoff,
             ModeState::Land => FlightMode::Land,

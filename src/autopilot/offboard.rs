@@ -3,16 +3,25 @@
 //! stream's freshness (COM_OF_LOSS_T), the rule that takes off from a setpoint, and applying a
 //! setpoint to the reference generator.
 //!
+//! SET_ATTITUDE_TARGET setpoints (attitude + thrust, body rates + thrust) are resolved here too
+//! ([`resolve_attitude`]) and flown on the attitude law; the latest setpoint of either kind is
+//! the one in force, and either keeps the stream fresh.
+//!
 //! The stream outlives Offboard mode: PX4 (and MAVSDK's `start()`) want setpoints flowing
 //! before the switch, and a refused stream is answered in any mode. Pure: time, the measured
 //! vehicle and home are passed in.
 
 use nalgebra::Vector3;
 
+use nalgebra::{Quaternion, UnitQuaternion};
+
 use super::command::{
-    AltitudeRef, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, OffboardFrame, OffboardSetpoint,
+    AltitudeRef, AttitudeSetpoint, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, OffboardFrame,
+    OffboardSetpoint,
 };
 use super::commander::VehicleView;
+use super::manual::THRUST_FULL_SCALE_HOVERS;
+use crate::control::AttitudeTarget;
 use crate::control::reference::ReferenceGenerator;
 use crate::frames::{self, Geodetic};
 
@@ -132,6 +141,66 @@ pub fn resolve(
     Ok(target)
 }
 
+/// An attitude-level setpoint (SET_ATTITUDE_TARGET) resolved to the paper frame at receipt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffboardAttitude {
+    /// When it arrived (µs).
+    pub received_us: u64,
+    /// What the attitude law flies (FLU / NWU, thrust in N).
+    pub target: AttitudeTarget,
+    /// Its thrust is above the hover thrust: it lifts the vehicle off the ground.
+    pub lifts: bool,
+}
+
+/// Resolve a SET_ATTITUDE_TARGET as PX4 does: with an attitude, the quaternion (FRD in NED
+/// becomes FLU in NWU: `(w, x, y, z) -> (w, x, -y, -z)`) with the yaw rate as feed-forward
+/// when given (PX4 takes only the yaw rate with an attitude); without one, the body rates, which
+/// need at least the roll and pitch rates; the thrust `0..1` scaled by
+/// [`THRUST_FULL_SCALE_HOVERS`] times the hover thrust (ignored: the last thrust is held).
+pub fn resolve_attitude(
+    sp: &AttitudeSetpoint,
+    v: &VehicleView,
+    now_us: u64,
+) -> Result<OffboardAttitude, &'static str> {
+    let [p, q, r] = sp.body_rates_frd_radps.map(|x| x.filter(|x| x.is_finite()));
+    let target = match sp.q_ned {
+        Some([w, x, y, z]) => {
+            let quat = Quaternion::new(w, x, -y, -z);
+            let n = quat.norm();
+            if !(n.is_finite() && n > 1e-6) {
+                return Err("Offboard attitude refused: the quaternion is zero or not finite");
+            }
+            AttitudeTarget {
+                attitude: Some(UnitQuaternion::from_quaternion(quat)),
+                body_rates_radps: [None, None, r.map(|r| -r)],
+                thrust_n: None,
+            }
+        }
+        None => {
+            if p.is_none() || q.is_none() {
+                return Err("Offboard attitude refused: no attitude and no roll and pitch rates");
+            }
+            AttitudeTarget {
+                attitude: None,
+                body_rates_radps: [p, q.map(|q| -q), r.map(|r| -r)],
+                thrust_n: None,
+            }
+        }
+    };
+    let thrust_n = match sp.thrust {
+        Some(t) if t.is_finite() => {
+            Some(t.clamp(0.0, 1.0) * THRUST_FULL_SCALE_HOVERS * v.hover_thrust_n)
+        }
+        Some(_) => return Err("Offboard attitude refused: the thrust is not finite"),
+        None => None,
+    };
+    Ok(OffboardAttitude {
+        received_us: now_us,
+        target: AttitudeTarget { thrust_n, ..target },
+        lifts: thrust_n.is_some_and(|t| t > v.hover_thrust_n),
+    })
+}
+
 /// A refused setpoint: why, and whether to say so now (at most once per
 /// [`OFFBOARD_REFUSAL_TEXT_US`]: setpoints stream at 10-50 Hz).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -146,6 +215,9 @@ pub struct Refusal {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct OffboardStream {
     last: Option<OffboardTarget>,
+    attitude: Option<OffboardAttitude>,
+    /// The latest accepted setpoint is an attitude-level one.
+    attitude_latest: bool,
     refusal_quiet_until_us: u64,
 }
 
@@ -166,33 +238,80 @@ impl OffboardStream {
         match resolve(sp, v, home, now_us) {
             Ok(t) => {
                 self.last = Some(t);
+                self.attitude_latest = false;
                 Ok(t)
             }
-            Err(reason) => {
-                let announce = now_us >= self.refusal_quiet_until_us;
-                if announce {
-                    self.refusal_quiet_until_us = now_us + OFFBOARD_REFUSAL_TEXT_US;
-                }
-                Err(Refusal { reason, announce })
-            }
+            Err(reason) => Err(self.refusal(reason, now_us)),
         }
     }
 
-    /// The last accepted setpoint.
-    pub fn last(&self) -> Option<OffboardTarget> {
-        self.last
+    fn refusal(&mut self, reason: &'static str, now_us: u64) -> Refusal {
+        let announce = now_us >= self.refusal_quiet_until_us;
+        if announce {
+            self.refusal_quiet_until_us = now_us + OFFBOARD_REFUSAL_TEXT_US;
+        }
+        Refusal { reason, announce }
     }
 
-    /// A setpoint arrived within `timeout_s` (COM_OF_LOSS_T) of `now_us`.
+    /// Take an attitude-level setpoint ([`resolve_attitude`]).
+    pub fn receive_attitude(
+        &mut self,
+        sp: &AttitudeSetpoint,
+        v: &VehicleView,
+        now_us: u64,
+    ) -> Result<OffboardAttitude, Refusal> {
+        match resolve_attitude(sp, v, now_us) {
+            Ok(a) => {
+                // A held thrust keeps the previous setpoint's (or, without one, hover).
+                let mut a = a;
+                if a.target.thrust_n.is_none() {
+                    a.target.thrust_n = Some(
+                        self.attitude
+                            .and_then(|p| p.target.thrust_n)
+                            .unwrap_or(v.hover_thrust_n),
+                    );
+                    a.lifts = self.attitude.is_some_and(|p| p.lifts);
+                }
+                self.attitude = Some(a);
+                self.attitude_latest = true;
+                Ok(a)
+            }
+            Err(reason) => Err(self.refusal(reason, now_us)),
+        }
+    }
+
+    /// The last accepted position / velocity setpoint, while it is the one in force (no attitude
+    /// setpoint came after it).
+    pub fn last(&self) -> Option<OffboardTarget> {
+        self.last.filter(|_| !self.attitude_latest)
+    }
+
+    /// The attitude-level setpoint in force, if the latest setpoint is one.
+    pub fn attitude_target(&self) -> Option<AttitudeTarget> {
+        self.attitude
+            .filter(|_| self.attitude_latest)
+            .map(|a| a.target)
+    }
+
+    /// A setpoint of either kind arrived within `timeout_s` (COM_OF_LOSS_T) of `now_us`.
     pub fn fresh(&self, now_us: u64, timeout_s: f64) -> bool {
         let timeout_us = (timeout_s * 1e6) as u64;
-        self.last
-            .is_some_and(|o| now_us.saturating_sub(o.received_us) <= timeout_us)
+        let latest = if self.attitude_latest {
+            self.attitude.map(|a| a.received_us)
+        } else {
+            self.last.map(|o| o.received_us)
+        };
+        latest.is_some_and(|t| now_us.saturating_sub(t) <= timeout_us)
     }
 
-    /// The last setpoint lifts the vehicle off ([`OffboardTarget::wants_takeoff`]).
+    /// The setpoint in force lifts the vehicle off ([`OffboardTarget::wants_takeoff`], or an
+    /// attitude setpoint's thrust above hover).
     pub fn wants_takeoff(&self) -> bool {
-        self.last.is_some_and(|o| o.wants_takeoff())
+        if self.attitude_latest {
+            self.attitude.is_some_and(|a| a.lifts)
+        } else {
+            self.last.is_some_and(|o| o.wants_takeoff())
+        }
     }
 }
 
@@ -317,6 +436,114 @@ mod tests {
         assert!(s.fresh(2_000_000, 1.0));
         assert!(!s.fresh(2_000_001, 1.0));
         assert!(s.fresh(2_400_000, 1.5));
+    }
+
+    fn att(q: Option<[f64; 4]>, rates: [Option<f64>; 3], thrust: Option<f64>) -> AttitudeSetpoint {
+        AttitudeSetpoint {
+            q_ned: q,
+            body_rates_frd_radps: rates,
+            thrust,
+        }
+    }
+
+    fn hover_view() -> VehicleView {
+        VehicleView {
+            hover_thrust_n: 10.0,
+            ..VehicleView::default()
+        }
+    }
+
+    #[test]
+    fn attitude_setpoints_resolve_to_flu_nwu_and_newtons() {
+        let v = hover_view();
+        // MAVSDK set_attitude(roll 10, pitch -20, yaw 30 deg, thrust 0.8): type_mask 7.
+        let (r, p, y) = (10f64.to_radians(), -20f64.to_radians(), 30f64.to_radians());
+        let q = frames::quaternion_from_euler_ned(r, p, y);
+        let a = resolve_attitude(&att(Some(q), [None; 3], Some(0.8)), &v, 5)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let (phi, theta, psi) = a
+            .target
+            .attitude
+            .map(|q| q.euler_angles())
+            .unwrap_or_default();
+        let want = frames::euler_ned_to_paper(Vector3::new(r, p, y));
+        assert!((Vector3::new(phi, theta, psi) - want).norm() < 1e-9);
+        assert_eq!(a.target.thrust_n, Some(16.0));
+        assert!(a.lifts && a.received_us == 5);
+        assert_eq!(a.target.body_rates_radps, [None; 3]);
+        // With the yaw rate not ignored, it is the feed-forward (FLU: negated); roll and pitch
+        // rates are not taken with an attitude (PX4).
+        let a = resolve_attitude(
+            &att(Some(q), [Some(1.0), Some(1.0), Some(0.5)], Some(0.4)),
+            &v,
+            0,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a.target.body_rates_radps, [None, None, Some(-0.5)]);
+        assert!(!a.lifts);
+        // set_attitude_rate: type_mask 128, FRD rates to FLU.
+        let a = resolve_attitude(
+            &att(None, [Some(0.1), Some(0.2), Some(0.3)], Some(0.5)),
+            &v,
+            0,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(a.target.attitude.is_none());
+        assert_eq!(
+            a.target.body_rates_radps,
+            [Some(0.1), Some(-0.2), Some(-0.3)]
+        );
+        // Thrust clamps to 0..1; a zero quaternion, no rates, a NaN thrust are refused.
+        let a = resolve_attitude(
+            &att(Some([1.0, 0.0, 0.0, 0.0]), [None; 3], Some(1.5)),
+            &v,
+            0,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a.target.thrust_n, Some(20.0));
+        assert!(resolve_attitude(&att(Some([0.0; 4]), [None; 3], Some(0.5)), &v, 0).is_err());
+        assert!(resolve_attitude(&att(None, [Some(0.1), None, None], Some(0.5)), &v, 0).is_err());
+        assert!(
+            resolve_attitude(
+                &att(Some([1.0, 0.0, 0.0, 0.0]), [None; 3], Some(f64::NAN)),
+                &v,
+                0
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn the_latest_setpoint_kind_is_in_force_and_either_keeps_the_stream_fresh() {
+        let home = Geodetic::default();
+        let v = hover_view();
+        let mut s = OffboardStream::new();
+        let level = att(Some([1.0, 0.0, 0.0, 0.0]), [None; 3], Some(0.0));
+        assert!(s.receive_attitude(&level, &v, 1_000_000).is_ok());
+        assert!(s.fresh(2_000_000, 1.0) && !s.fresh(2_000_001, 1.0));
+        assert!(s.attitude_target().is_some() && s.last().is_none());
+        assert!(!s.wants_takeoff(), "thrust 0 stays on the ground");
+        let climb = att(Some([1.0, 0.0, 0.0, 0.0]), [None; 3], Some(0.8));
+        assert!(s.receive_attitude(&climb, &v, 1_100_000).is_ok());
+        assert!(s.wants_takeoff());
+        // THROTTLE_IGNORE holds the last thrust.
+        let held = att(Some([1.0, 0.0, 0.0, 0.0]), [None; 3], None);
+        let a = s
+            .receive_attitude(&held, &v, 1_200_000)
+            .unwrap_or_else(|r| panic!("{r:?}"));
+        assert_eq!(a.target.thrust_n, Some(16.0));
+        // A position setpoint after it is in force from then on.
+        let hold = OffboardSetpoint {
+            position: Some(Vector3::new(0.0, 0.0, -3.0)),
+            ..sp(OffboardFrame::LocalNed)
+        };
+        assert!(s.receive(&hold, &v, &home, 1_300_000).is_ok());
+        assert!(s.attitude_target().is_none() && s.last().is_some());
+        assert!(s.fresh(2_300_000, 1.0));
+        // A refused attitude setpoint changes nothing.
+        let bad = att(None, [None; 3], Some(0.5));
+        assert!(s.receive_attitude(&bad, &v, 1_400_000).is_err());
+        assert!(s.last().is_some() && !s.fresh(2_300_001, 1.0));
     }
 
     #[test]

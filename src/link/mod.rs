@@ -19,8 +19,9 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::command::{
-    AltitudeRef, GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind,
+    AltitudeRef, AttitudeSetpoint, GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind,
 };
+use crate::autopilot::manual::Sticks;
 use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
@@ -803,6 +804,17 @@ impl Link {
                 }
                 api.command(VehicleCommand::Offboard(sp));
             }
+            // RC over MAVLink (QGC's virtual joystick, gamepads, MAVSDK ManualControl): no ACK.
+            MavMessage::MANUAL_CONTROL(d) if d.target == 0 || d.target == self.system_id => {
+                api.command(VehicleCommand::ManualControl(Sticks::from_raw(
+                    d.x, d.y, d.z, d.r, d.buttons,
+                )));
+            }
+            MavMessage::SET_ATTITUDE_TARGET(d)
+                if self.for_us(d.target_system, d.target_component) =>
+            {
+                api.command(VehicleCommand::OffboardAttitude(attitude_setpoint(&d)));
+            }
             MavMessage::FILE_TRANSFER_PROTOCOL(d)
                 if self.for_us(d.target_system, d.target_component) =>
             {
@@ -1001,6 +1013,30 @@ fn offboard_setpoint(
             finite(yaw_rate)
         } else {
             None
+        },
+    }
+}
+
+/// Decode SET_ATTITUDE_TARGET's `type_mask` as PX4 does: bits 0-2 ignore the body roll, pitch,
+/// yaw rates, 5 THRUST_BODY_SET (the thrust is `-thrust_body[2]`), 6 THROTTLE_IGNORE, 7
+/// ATTITUDE_IGNORE. Non-finite values count as ignored.
+fn attitude_setpoint(d: &SET_ATTITUDE_TARGET_DATA) -> AttitudeSetpoint {
+    let mask = d.type_mask.bits();
+    let rate = |bit: u8, v: f32| if mask & bit == 0 { finite(v) } else { None };
+    let q = d.q.map(f64::from);
+    AttitudeSetpoint {
+        q_ned: (mask & 128 == 0 && q.iter().all(|c| c.is_finite())).then_some(q),
+        body_rates_frd_radps: [
+            rate(1, d.body_roll_rate),
+            rate(2, d.body_pitch_rate),
+            rate(4, d.body_yaw_rate),
+        ],
+        thrust: if mask & 64 != 0 {
+            None
+        } else if mask & 32 != 0 {
+            Some(-f64::from(d.thrust_body[2]))
+        } else {
+            Some(f64::from(d.thrust))
         },
     }
 }

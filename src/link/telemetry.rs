@@ -49,6 +49,7 @@ pub mod id {
     pub const HIGHRES_IMU: u32 = 105;
     pub const HIL_STATE_QUATERNION: u32 = 115;
     pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const RC_CHANNELS: u32 = 65;
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
     pub const PROTOCOL_VERSION: u32 = 300;
@@ -72,11 +73,11 @@ pub fn on_request_only(msg_id: u32) -> bool {
 /// vehicle takes:
 /// MISSION_FLOAT (legacy MISSION_ITEM) 1, PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
 /// PARAM_ENCODE_BYTEWISE 16, FTP 32 (`link::ftp`), SET_POSITION_TARGET_LOCAL_NED 128,
-/// SET_POSITION_TARGET_GLOBAL_INT 256, MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY
-/// 32768 (the mission protocol stores and returns fence and rally lists, so QGC's initial
-/// connect transfers them). Not SET_ATTITUDE_TARGET 64 (not implemented) nor
+/// SET_POSITION_TARGET_GLOBAL_INT 256, SET_ATTITUDE_TARGET 64 (offboard attitude and body
+/// rates), MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY 32768 (the mission protocol
+/// stores and returns fence and rally lists, so QGC's initial connect transfers them). Not
 /// SET_ACTUATOR_TARGET or FLIGHT_TERMINATION.
-pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 128 | 256 | 8192 | 16384 | 32768;
+pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 128 | 256 | 8192 | 16384 | 32768;
 /// flight_sw_version: v1.15.0 "official" (QGC warns below 1.4.1).
 pub const FLIGHT_SW_VERSION: u32 = 0x010F_00FF;
 
@@ -153,6 +154,32 @@ pub struct VehicleStatus {
     pub rotor_max_radps: f64,
     /// The setpoint the controller follows (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED).
     pub target: TargetStatus,
+    /// Manual control as RC (RC_CHANNELS).
+    pub rc: RcStatus,
+}
+
+/// Manual control (MANUAL_CONTROL taken as RC) for RC_CHANNELS.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcStatus {
+    /// Present (a MANUAL_CONTROL within COM_RC_LOSS_T).
+    pub present: bool,
+    /// The last sticks: pitch, roll, yaw (-1..1), throttle (0..1); `None` before the first.
+    pub sticks: Option<RcSticks>,
+}
+
+/// The sticks as RC_CHANNELS reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcSticks {
+    /// Roll (-1..1, right +).
+    pub roll: f64,
+    /// Pitch (-1..1, forward +).
+    pub pitch: f64,
+    /// Throttle (0..1).
+    pub throttle: f64,
+    /// Yaw (-1..1, clockwise +).
+    pub yaw: f64,
+    /// MANUAL_CONTROL buttons.
+    pub buttons: u16,
 }
 
 /// The controller's setpoint, in MAVLink frames: the reference it tracks (position, velocity,
@@ -212,6 +239,7 @@ impl Default for VehicleStatus {
             rotor_speeds_radps: [0.0; 4],
             rotor_max_radps: 1.0,
             target: TargetStatus::default(),
+            rc: RcStatus::default(),
         }
     }
 }
@@ -306,6 +334,8 @@ impl Scheduler {
             (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
             (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
+            // PX4's Normal and Onboard tables: 5 Hz.
+            (id::RC_CHANNELS, 5.0, 5.0),
         ];
         let streams = table
             .iter()
@@ -404,6 +434,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::HIL_STATE_QUATERNION => each(&hil_state_quaternion(st)),
         id::ODOMETRY => each(&odometry(st)),
         id::ATTITUDE_TARGET => each(&attitude_target(st)),
+        id::RC_CHANNELS => each(&rc_channels(st)),
         id::POSITION_TARGET_LOCAL_NED => each(&position_target_local_ned(st)),
         id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
@@ -892,6 +923,56 @@ fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -
     [q.w, q.i, q.j, q.k]
 }
 
+/// RC_CHANNELS (65) from manual control: channels 1-4 are roll, pitch, throttle, yaw (PX4's
+/// default RC_MAP_ROLL/PITCH/THROTTLE/YAW = 1/2/3/4) in microseconds, 1000..2000 with 1500 at
+/// centre (throttle 1000 at 0, 2000 at full); channels 5-16 carry the 12 low buttons as 1000
+/// (released) / 2000 (pressed). Before the first MANUAL_CONTROL, `chancount` 0; `rssi` 255
+/// (unknown) while present, 0 once lost; unused channels UINT16_MAX.
+fn rc_channels(st: &VehicleStatus) -> MavMessage {
+    let mut ch = [u16::MAX; 18];
+    let (count, rssi) = match st.rc.sticks {
+        None => (0, 0),
+        Some(s) => {
+            let pwm = |v: f64| (1500.0 + 500.0 * v.clamp(-1.0, 1.0)).round() as u16;
+            ch[0] = pwm(s.roll);
+            ch[1] = pwm(s.pitch);
+            ch[2] = (1000.0 + 1000.0 * s.throttle.clamp(0.0, 1.0)).round() as u16;
+            ch[3] = pwm(s.yaw);
+            for (i, c) in ch[4..16].iter_mut().enumerate() {
+                *c = if s.buttons & (1 << i) != 0 {
+                    2000
+                } else {
+                    1000
+                };
+            }
+            (16, if st.rc.present { 255 } else { 0 })
+        }
+    };
+    MavMessage::RC_CHANNELS(RC_CHANNELS_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        chan1_raw: ch[0],
+        chan2_raw: ch[1],
+        chan3_raw: ch[2],
+        chan4_raw: ch[3],
+        chan5_raw: ch[4],
+        chan6_raw: ch[5],
+        chan7_raw: ch[6],
+        chan8_raw: ch[7],
+        chan9_raw: ch[8],
+        chan10_raw: ch[9],
+        chan11_raw: ch[10],
+        chan12_raw: ch[11],
+        chan13_raw: ch[12],
+        chan14_raw: ch[13],
+        chan15_raw: ch[14],
+        chan16_raw: ch[15],
+        chan17_raw: ch[16],
+        chan18_raw: ch[17],
+        chancount: count,
+        rssi,
+    })
+}
+
 /// ATTITUDE_TARGET (83). Flying an attitude-level setpoint (offboard attitude), that setpoint:
 /// its attitude and body rates, an ignore bit for each field it leaves free. Flying a position
 /// reference, CHADC commands thrust and moments directly, with no attitude loop, so the attitude
@@ -1190,7 +1271,7 @@ mod tests {
         ] {
             assert!(c.contains(bit), "{bit:?}");
         }
-        assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
+        assert!(c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
         assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION));
     }
 

@@ -227,6 +227,13 @@ fn unknown_commands_and_request_messages_are_unsupported_at_once() {
 fn set_mode_message_changes_mode_without_an_ack_and_do_set_mode_acks() {
     let mut v = TestVehicle::new();
     let mut link = Link::new(LinkKind::Gcs, 1);
+    // Position is a stick mode: manual control first (no ACK for MANUAL_CONTROL).
+    let sticks = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        z: 500,
+        target: 1,
+        ..MANUAL_CONTROL_DATA::default()
+    });
+    assert!(acks(&exchange(&mut link, &mut v, &sticks, MavlinkVersion::V2)).is_empty());
     #[allow(deprecated)]
     let m = MavMessage::SET_MODE(SET_MODE_DATA {
         custom_mode: FlightMode::Position.custom_mode(),

@@ -22,7 +22,7 @@ use crate::disturbance::{FailureConfig, FailureSchedule};
 use crate::frames;
 use crate::link::logs::LogSource;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
-use crate::link::telemetry::TargetStatus;
+use crate::link::telemetry::{RcStatus, RcSticks, TargetStatus};
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
 use crate::plant::RotorConfig;
 use crate::runner::logs::TlogDir;
@@ -248,6 +248,10 @@ impl Vehicle {
                 self.start_schedule();
                 self.sim.tick(Drive::Closed(&r));
             }
+            DriveRequest::Attitude(t) => {
+                self.start_schedule();
+                self.sim.tick(Drive::Attitude(&t));
+            }
         }
         let u1 = self.sim.snapshot().u_actual[0];
         let current =
@@ -306,6 +310,16 @@ impl Vehicle {
         });
         s.sensors = *self.sensors.outputs();
         s.rotor_speeds_radps = self.sim.rotor_speeds_radps();
+        s.rc = RcStatus {
+            present: self.autopilot.manual_control_present(),
+            sticks: self.autopilot.manual_sticks().map(|(k, _)| RcSticks {
+                roll: k.roll,
+                pitch: k.pitch,
+                throttle: k.throttle,
+                yaw: k.yaw,
+                buttons: k.buttons,
+            }),
+        };
         let pp = self.sim.params();
         s.rotor_max_radps = self
             .sim

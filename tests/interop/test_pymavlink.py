@@ -74,7 +74,9 @@ def test_heartbeat_fields(sitl, gcs):
 def test_set_mode_command_and_message(sitl, gcs):
     gcs.wait_heartbeat(5)
     gcs.conn.target_component = 0  # as after a plain wait_heartbeat in a script
-    # pymavlink's own PX4 mode helper: DO_SET_MODE with the PX4 main/sub mode.
+    # pymavlink's own PX4 mode helper: DO_SET_MODE with the PX4 main/sub mode. Position is a
+    # stick mode: manual control (MANUAL_CONTROL, centred sticks) must be present.
+    gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
     gcs.conn.set_mode("POSCTL")
     ack = gcs.recv("COMMAND_ACK", 5, lambda m: m.command == mavlink.MAV_CMD_DO_SET_MODE)
     assert ack.result == ACCEPTED

@@ -11,7 +11,7 @@ use crate::autopilot::command::{
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mode::FlightMode;
-use crate::autopilot::mode_state::{Entry, ModeState};
+use crate::autopilot::mode_state::{Entry, ModeState, StickMode};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::frames::{self, Geodetic};
 
@@ -72,6 +72,8 @@ impl Autopilot {
                     }
                 }
             }
+            VehicleCommand::ManualControl(sticks) => self.manual_input(sticks, params),
+            VehicleCommand::OffboardAttitude(sp) => self.offboard_attitude(sp),
             VehicleCommand::MissionStart { first_item } => {
                 if let Some(first) = first_item
                     && !self.mission.start_at(first, &self.mission_snapshot())
@@ -146,6 +148,9 @@ impl Autopilot {
     /// A mode asked for by SET_MODE / DO_SET_MODE, RTL or MISSION_START: checked, then entered
     /// (a repeated request changes nothing, except Return, which restarts its climb).
     pub(super) fn request_mode(&mut self, mode: FlightMode, params: &ParamTable) -> CommandOutcome {
+        if let Some(refusal) = self.manual_mode_refusal(mode, params) {
+            return refusal;
+        }
         let state = match mode {
             FlightMode::Offboard => {
                 if !self
@@ -185,6 +190,10 @@ impl Autopilot {
                 ModeState::takeoff(height_m)
             }
             FlightMode::Position => ModeState::Position,
+            FlightMode::Altitude => ModeState::Stick(StickMode::Altitude),
+            FlightMode::Stabilized => ModeState::Stick(StickMode::Stabilized),
+            FlightMode::Manual => ModeState::Stick(StickMode::Manual),
+            FlightMode::Acro => ModeState::Stick(StickMode::Acro),
             FlightMode::Hold => ModeState::Hold,
             FlightMode::Land => ModeState::Land,
         };
@@ -192,6 +201,8 @@ impl Autopilot {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
             return CommandOutcome::ACCEPTED;
         }
+        // The pilot's choice during an RC-loss failsafe's delay takes over.
+        self.rc_failsafe.user_takeover();
         self.change_mode(state, Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }

@@ -19,7 +19,11 @@ impl Autopilot {
     /// Set the reference target for the current mode, on entering it in the air.
     fn enter_mode_airborne(&mut self, params: &ParamTable) {
         match *self.mode.state() {
-            ModeState::Position | ModeState::Hold => self.refgen.brake(),
+            ModeState::Position | ModeState::Hold => {
+                self.position_z_hold_m = None;
+                self.refgen.brake()
+            }
+            ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
             ModeState::Mission(_) | ModeState::Land => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
@@ -54,6 +58,7 @@ impl Autopilot {
         let dn_max = params.f(Param::MpcZVelMaxDn);
         let (vel_xy, vel_up) = match self.mode.state() {
             ModeState::Offboard => (vmax, up_max),
+            ModeState::Position => (params.f(Param::MpcVelManual).min(vmax), up_max),
             ModeState::Mission(m) => (
                 m.setpoint
                     .map(|sp| sp.speed_mps)
@@ -68,22 +73,32 @@ impl Autopilot {
                 self.climb_override_mps.unwrap_or(up_max).min(up_max),
             ),
         };
+        let position_mode = matches!(self.mode.state(), ModeState::Position);
         ReferenceLimits {
             vel_xy_mps: vel_xy,
             vel_up_mps: vel_up,
             vel_down_mps: self.descent_override_mps.unwrap_or(dn_max).min(dn_max),
-            acc_xy_mps2: params.f(Param::MpcAccHor),
+            acc_xy_mps2: if position_mode {
+                params.f(Param::MpcAccHorMax)
+            } else {
+                params.f(Param::MpcAccHor)
+            },
             acc_up_mps2: params.f(Param::MpcAccUpMax),
             acc_down_mps2: params.f(Param::MpcAccDownMax),
             jerk_mps3: params.f(Param::MpcJerkAuto),
-            yaw_rate_radps: params.f(Param::MpcYawrautoMax).to_radians(),
+            yaw_rate_radps: if position_mode {
+                params.f(Param::MpcManYMax).to_radians()
+            } else {
+                params.f(Param::MpcYawrautoMax).to_radians()
+            },
         }
     }
 
     /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
     /// setpoint that lifts off ([`crate::autopilot::offboard::OffboardTarget::wants_takeoff`]).
-    pub(super) fn wants_takeoff(&self) -> bool {
+    pub(super) fn wants_takeoff(&self, params: &ParamTable) -> bool {
         match self.mode.state() {
+            ModeState::Position | ModeState::Stick(_) => self.manual_wants_takeoff(params),
             ModeState::Takeoff(_) => true,
             ModeState::Mission(m) => m
                 .setpoint
@@ -102,6 +117,7 @@ impl Autopilot {
         if self.mode.take_entry() {
             self.enter_mode_airborne(params);
         }
+        let mut attitude = None;
         match *self.mode.state() {
             ModeState::Takeoff(_) => {
                 if self.refgen.settled() {
@@ -166,6 +182,8 @@ impl Autopilot {
                         Entry::KeepTarget,
                         Some((Severity::Warning, "Offboard setpoints lost: Hold")),
                     );
+                } else {
+                    attitude = self.offboard_attitude_target(view);
                 }
             }
             ModeState::Mission(m) => {
@@ -186,13 +204,20 @@ impl Autopilot {
                     }
                 }
             }
-            ModeState::Position | ModeState::Hold => {}
+            ModeState::Position => self.step_position_sticks(params),
+            ModeState::Stick(m) => attitude = Some(self.stick_target(m, view, params, dt_s)),
+            ModeState::Hold => {}
         }
         // One land detector for every mode.
-        if self.detect_landing(view) {
+        let landed = self.detect_landing(view);
+        self.sync_reference(attitude.is_some() && !landed, view);
+        if landed {
             return DriveRequest::Idle;
         }
-        DriveRequest::Closed(self.refgen.step(dt_s))
+        match attitude {
+            Some(t) => DriveRequest::Attitude(t),
+            None => DriveRequest::Closed(self.refgen.step(dt_s)),
+        }
     }
 
     /// Advance the mission executor and act on its events.

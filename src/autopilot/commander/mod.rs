@@ -16,6 +16,7 @@ use nalgebra::Vector3;
 
 use super::events::{AutopilotEvent, EventQueue, Severity};
 use super::land_detector::{LandDetector, LandInput, LandStage};
+use super::manual::{AttitudeModeState, ManualControl, RcLossFailsafe};
 use super::mode::{FlightMode, LandedState};
 use super::mode_state::{ActiveMode, Entry, ModeState};
 use super::offboard::OffboardStream;
@@ -23,13 +24,14 @@ use super::params::{Param, ParamTable};
 use crate::autopilot::mission_exec::{
     ExecConfig, MissionExecutor, MissionRunState, MissionSetpoint, VehicleSnapshot,
 };
-use crate::control::Reference;
 use crate::control::reference::{ReferenceGenerator, ReferenceLimits};
+use crate::control::{AttitudeTarget, Reference};
 use crate::frames::{self, Geodetic};
 use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod manual_flight;
 #[cfg(test)]
 mod tests;
 
@@ -76,6 +78,8 @@ pub enum DriveRequest {
     Open([f64; 4]),
     /// Closed loop on this reference.
     Closed(Reference),
+    /// The attitude law on this target (the stick modes, offboard attitude).
+    Attitude(AttitudeTarget),
 }
 
 /// The flight phase, shared by every mode.
@@ -110,6 +114,18 @@ pub struct Autopilot {
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
     events: EventQueue,
+    /// Manual control (MANUAL_CONTROL as RC): the sticks and the present / lost state.
+    manual: ManualControl,
+    /// The RC-loss failsafe.
+    rc_failsafe: RcLossFailsafe,
+    /// The attitude-level stick modes' state (heading setpoint, altitude held).
+    stick_state: AttitudeModeState,
+    /// Position mode: the altitude held while the horizontal sticks move the vehicle.
+    position_z_hold_m: Option<f64>,
+    /// The last airborne step drove the attitude law (the reference generator is stale).
+    attitude_level: bool,
+    /// The climb rate an attitude-level drive asks for (the land detector's descent intent).
+    attitude_climb_sp_mps: Option<f64>,
 }
 
 impl Autopilot {
@@ -134,6 +150,12 @@ impl Autopilot {
             crashed: false,
             view: VehicleView::default(),
             events: EventQueue::new(),
+            manual: ManualControl::new(),
+            rc_failsafe: RcLossFailsafe::new(),
+            stick_state: AttitudeModeState::default(),
+            position_z_hold_m: None,
+            attitude_level: false,
+            attitude_climb_sp_mps: None,
         }
     }
 
@@ -322,6 +344,7 @@ impl Autopilot {
                 self.disarm("Disarmed after crash");
             }
         }
+        self.step_manual(view, params);
         if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }
@@ -344,11 +367,11 @@ impl Autopilot {
                 // commanded moments try to change, and the observer integrates the difference),
                 // as a real autopilot's integrators would.
                 let lifted = !view.on_ground && view.pos_m.z >= LIFTOFF_CLEARANCE_M;
-                if !lifted && frac < LIFTOFF_TIMEOUT_FRAC && self.wants_takeoff() {
+                if !lifted && frac < LIFTOFF_TIMEOUT_FRAC && self.wants_takeoff(params) {
                     let u1 = view.hover_thrust_n * frac.clamp(0.0, LIFTOFF_THRUST_FRAC);
                     return DriveRequest::Open([u1, 0.0, 0.0, 0.0]);
                 }
-                if !self.wants_takeoff() {
+                if !self.wants_takeoff(params) {
                     self.phase = Phase::Ground {
                         since_us: view.time_us,
                         landed: false,
@@ -399,7 +422,7 @@ impl Autopilot {
             };
             return DriveRequest::Idle;
         }
-        if self.wants_takeoff() && !self.crashed {
+        if self.wants_takeoff(params) && !self.crashed {
             self.phase = Phase::Spool {
                 start_us: view.time_us,
             };
@@ -429,7 +452,9 @@ impl Autopilot {
             vel_mps: view.vel_mps,
             thrust_n: view.thrust_n,
             hover_thrust_n: view.hover_thrust_n,
-            setpoint_vel_z_mps: self.refgen.current().vel_mps.z,
+            setpoint_vel_z_mps: self
+                .attitude_climb_sp_mps
+                .unwrap_or(self.refgen.current().vel_mps.z),
         };
         if !self.land_detector.update(&input) {
             return false;

@@ -8,6 +8,7 @@ use crate::autopilot::command::{
     GlobalTarget, MAX_HEIGHT_ABOVE_HOME_M, MAX_RANGE_M, OffboardFrame, OffboardSetpoint,
     VehicleCommand,
 };
+use crate::autopilot::manual::Sticks;
 use crate::autopilot::mission_exec::MissionRunState;
 
 const DT: f64 = 0.001;
@@ -422,8 +423,8 @@ fn armed_on_the_ground_without_takeoff_auto_disarms() {
     assert!(!s.ap.armed());
     assert_eq!(
         s.cmd(VehicleCommand::SetMode { main: 1, sub: 0 }),
-        CommandResult::Denied,
-        "MANUAL needs RC"
+        CommandResult::TemporarilyRejected,
+        "MANUAL needs manual control"
     );
     assert_eq!(
         s.cmd(VehicleCommand::ReturnToLaunch),
@@ -560,7 +561,21 @@ fn every_mode_change_yields_exactly_one_heartbeat_event() {
     expect(&mut s, "a second takeoff: new height, same mode", &[]);
     s.run(10.0);
     expect(&mut s, "takeoff complete", &[(Takeoff, Hold)]);
-    s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 }),
+        CommandResult::TemporarilyRejected,
+        "Position needs manual control"
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::ManualControl(Sticks::CENTRED)),
+        CommandResult::Accepted
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 }),
+        CommandResult::Accepted,
+        "{:?}",
+        s.texts()
+    );
     expect(&mut s, "SET_MODE Position", &[(Hold, Position)]);
     s.cmd(VehicleCommand::SetMode { main: 3, sub: 0 });
     expect(&mut s, "a resend", &[]);
