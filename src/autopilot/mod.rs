@@ -18,6 +18,7 @@ pub mod failsafe;
 pub mod gain_table;
 pub mod geofence;
 pub mod land_detector;
+pub mod manual;
 pub mod mission_exec;
 pub mod mode;
 pub mod mode_state;
