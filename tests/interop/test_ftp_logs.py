@@ -240,7 +240,7 @@ def test_mavsdk_fetches_the_parameter_metadata_over_ftp(mavsdk_session):
     w20 = by_name["SIM_TURB_W20"]
     assert (w20["type"], w20["units"], w20["default"], w20["group"]) == ("Float", "m/s", 15, "Simulator")
     assert by_name["CTL_TYPE"]["type"] == "Int32"
-    assert "does not act on it" in by_name["NAV_DLL_ACT"]["longDesc"]
+    assert "does not act on it" in by_name["MAN_KILL_GEST_T"]["longDesc"]
 
 
 def test_mavsdk_log_files_downloads_the_session_tlog_byte_identical(mavsdk_session, tmp_path):
