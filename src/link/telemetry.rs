@@ -52,6 +52,7 @@ pub mod id {
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
     pub const PROTOCOL_VERSION: u32 = 300;
+    pub const SYSTEM_TIME: u32 = 2;
     pub const COMPONENT_INFORMATION: u32 = 395;
     pub const COMPONENT_METADATA: u32 = 397;
 }
@@ -100,6 +101,9 @@ pub enum LinkKind {
 pub struct VehicleStatus {
     /// Vehicle time (µs since start).
     pub time_us: u64,
+    /// Unix time (µs) at vehicle time 0: SYSTEM_TIME says this plus vehicle time, so a client's
+    /// clock sync sees vehicle time at any `--speed` (as PX4 in lockstep does). 0: unknown.
+    pub unix_start_us: u64,
     /// Armed.
     pub armed: bool,
     /// PX4 custom_mode.
@@ -186,6 +190,7 @@ impl Default for VehicleStatus {
     fn default() -> Self {
         VehicleStatus {
             time_us: 0,
+            unix_start_us: 0,
             armed: false,
             custom_mode: 0,
             landed_state: LandedState::OnGround,
@@ -306,6 +311,8 @@ impl Scheduler {
             (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
             (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
+            // PX4 streams SYSTEM_TIME at 1 Hz on both (vehicle time: see VehicleStatus).
+            (id::SYSTEM_TIME, 1.0, 1.0),
         ];
         let streams = table
             .iter()
@@ -381,6 +388,19 @@ impl Scheduler {
     }
 }
 
+/// SYSTEM_TIME: Unix time on vehicle time (the start's wall clock plus vehicle time; 0 when
+/// the start's is unknown, as PX4 says before its clock is set) and time since boot.
+fn system_time(st: &VehicleStatus) -> MavMessage {
+    MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+        time_unix_usec: if st.unix_start_us == 0 {
+            0
+        } else {
+            st.unix_start_us + st.time_us
+        },
+        time_boot_ms: st.time_boot_ms(),
+    })
+}
+
 /// Messages for stream `msg_id` (one, or several for the research streams), passed to `each`.
 pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage)) {
     match msg_id {
@@ -409,6 +429,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
         id::ESTIMATOR_STATUS => each(&estimator_status(st)),
         id::PROTOCOL_VERSION => each(&protocol_version()),
+        id::SYSTEM_TIME => each(&system_time(st)),
         id::COMPONENT_METADATA => each(&component_metadata(st)),
         id::COMPONENT_INFORMATION => each(&component_information(st)),
         id::DEBUG_VECT => {

@@ -37,6 +37,9 @@ pub struct VehicleConfig {
     /// This session's tlogs (one per link), written by the runner; empty without a tlog. The log
     /// protocol serves the `.tlog` files of their directory.
     pub tlogs: Vec<PathBuf>,
+    /// Unix time (us) at vehicle time 0 (SYSTEM_TIME and the tlog stamps are this plus vehicle
+    /// time); 0: unknown.
+    pub unix_start_us: u64,
 }
 
 impl VehicleConfig {
@@ -54,6 +57,7 @@ impl VehicleConfig {
             // PX4: instances above 9 all use 14549.
             api_remote: lo(API_REMOTE_PORT + i.min(9)),
             tlogs: Vec::new(),
+            unix_start_us: 0,
         }
     }
 }

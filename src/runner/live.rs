@@ -433,6 +433,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     for (i, home) in (0..n).zip(homes) {
         let mut config = args.member_config(i, plan_home)?;
         config.home = home;
+        config.unix_start_us = unix_start_us;
         // The tlogs' paths are decided first: the vehicle's log protocol serves their directory.
         let tlog_paths = (!args.no_tlog).then(|| tlog_paths(&args, config.instance));
         config.tlogs = tlog_paths

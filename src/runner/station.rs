@@ -537,6 +537,53 @@ mod tests {
         );
     }
 
+    /// TIMESYNC and SYSTEM_TIME answer in vehicle time (as PX4 in lockstep does): a client's
+    /// clock sync follows the vehicle at any `--speed`.
+    #[test]
+    fn timesync_and_system_time_are_on_vehicle_time() {
+        const START_US: u64 = 1_700_000_000_000_000;
+        let config = VehicleConfig {
+            gcs_remote: SocketAddr::from(GCS_REMOTE),
+            api_remote: SocketAddr::from(API_REMOTE),
+            unix_start_us: START_US,
+            ..VehicleConfig::default()
+        };
+        let vehicle = Vehicle::new(None, &config).unwrap_or_else(|e| panic!("{e}"));
+        let mut st = Station::new(vehicle, &config);
+        let mut unix = Vec::new();
+        for _ in 0..3_001 {
+            for (_, m) in sent(st.tick().link(LinkKind::Gcs)) {
+                if let MavMessage::SYSTEM_TIME(t) = m {
+                    unix.push((t.time_unix_usec, t.time_boot_ms));
+                }
+            }
+        }
+        assert_eq!(
+            unix,
+            [
+                (START_US, 0),
+                (START_US + 1_000_000, 1_000),
+                (START_US + 2_000_000, 2_000),
+                (START_US + 3_000_000, 3_000)
+            ],
+            "1 Hz, Unix time = start + vehicle time"
+        );
+        let sync = MavMessage::TIMESYNC(TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 42,
+            ..TIMESYNC_DATA::DEFAULT
+        });
+        let out = st.on_datagram(LinkKind::Gcs, &datagram(&sync), SocketAddr::from(CLIENT));
+        let tc1: Vec<i64> = sent(out.link(LinkKind::Gcs))
+            .into_iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::TIMESYNC(t) => Some(t.tc1),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(tc1, [3_000_000_000], "vehicle time in ns");
+    }
+
     #[test]
     fn a_station_can_move_to_another_thread() {
         fn send<T: Send>() {}

@@ -116,6 +116,7 @@ impl Vehicle {
         let autopilot = Autopilot::new(config.home);
         let status = VehicleStatus {
             home: config.home,
+            unix_start_us: config.unix_start_us,
             custom_mode: autopilot.mode().custom_mode(),
             ..VehicleStatus::default()
         };
