@@ -284,6 +284,10 @@ pub struct Link {
     params_seen: Option<u64>,
     /// When the changes after `params_seen` go out.
     params_broadcast_at: Option<u64>,
+    /// The clock of the transfer protocols' retries and give-ups (mission upload, FTP), when
+    /// the runner sets one (the wall clock at `--speed` above 1: those timers cover a client's
+    /// round trip, which runs on the wall clock); else vehicle time.
+    transfer_clock_us: Option<u64>,
 }
 
 fn finite(v: f32) -> Option<f64> {
@@ -358,7 +362,18 @@ impl Link {
             log_scratch: Vec::with_capacity(16),
             params_seen: None,
             params_broadcast_at: None,
+            transfer_clock_us: None,
         }
+    }
+
+    /// Run the transfer protocols' retry and give-up timers (mission upload, FTP) on this clock
+    /// (us, monotonic) from now on instead of vehicle time; set before each call.
+    pub fn set_transfer_clock(&mut self, us: u64) {
+        self.transfer_clock_us = Some(us);
+    }
+
+    fn transfer_now(&self, now_us: u64) -> u64 {
+        self.transfer_clock_us.unwrap_or(now_us)
     }
 
     /// Which link this is.
@@ -467,7 +482,8 @@ impl Link {
                 TransferState::Uploading { peer: p, .. } if p == peer => {
                     let mut replies = std::mem::take(&mut self.mission_scratch);
                     replies.clear();
-                    api.mission_mut().poll(now_us, &mut replies);
+                    api.mission_mut()
+                        .poll(self.transfer_now(now_us), &mut replies);
                     for r in &replies {
                         self.send(r, out);
                     }
@@ -487,7 +503,8 @@ impl Link {
             self.param_next = (end < table.len()).then_some(end);
         }
         self.broadcast_changed_params(now_us, &*api, out);
-        self.ftp.poll(now_us, &mut self.ftp_replies);
+        self.ftp
+            .poll(self.transfer_now(now_us), &mut self.ftp_replies);
         self.send_ftp_replies(out);
         if self.logs.busy() {
             let mut msgs = std::mem::take(&mut self.log_scratch);
@@ -636,7 +653,8 @@ impl Link {
         };
         let mut replies = std::mem::take(&mut self.mission_scratch);
         replies.clear();
-        let consumed = api.mission_mut().handle(now_us, peer, &m, &mut replies);
+        let t = self.transfer_now(now_us);
+        let consumed = api.mission_mut().handle(t, peer, &m, &mut replies);
         for r in &replies {
             self.send(r, out);
         }
@@ -806,10 +824,11 @@ impl Link {
             MavMessage::FILE_TRANSFER_PROTOCOL(d)
                 if self.for_us(d.target_system, d.target_component) =>
             {
+                let t = self.transfer_now(now_us);
                 self.ftp.handle(
                     &d.payload,
                     sender,
-                    now_us,
+                    t,
                     &mut FtpApi(api),
                     &mut self.ftp_replies,
                 );

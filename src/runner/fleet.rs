@@ -68,7 +68,8 @@ pub struct FleetOptions {
     pub gcs_shared: Option<SocketAddr>,
     /// Wall clock (Unix us) at vehicle time 0: tlog stamps are this plus vehicle time.
     pub unix_start_us: u64,
-    /// Run the tick threads under SCHED_FIFO at this priority (ignored at `--speed max`).
+    /// Run the tick threads under SCHED_FIFO at this priority (only at `--speed` 1 or below: a
+    /// faster run may keep its thread busy, which must not starve its own clients).
     pub realtime_priority: Option<i32>,
     /// When the process started (the first heartbeats' delay is logged from it).
     pub started: Instant,
@@ -467,6 +468,14 @@ impl Group {
             if stop.load(Ordering::Relaxed) {
                 break;
             }
+            // Faster than real time, the transfer protocols' retries run on the wall clock (they
+            // wait for a client's round trip).
+            if opts.speed > 1.0 {
+                let wall_us = wall0.elapsed().as_micros() as u64;
+                for slot in self.slots.iter_mut() {
+                    slot.station.set_transfer_clock(wall_us);
+                }
+            }
             // Datagrams first: each link up to its budget.
             for slot in self.slots.iter_mut() {
                 for link in 0..2 {
@@ -481,8 +490,13 @@ impl Group {
             let now = Instant::now();
             if now >= next_deadline {
                 for slot in self.slots.iter_mut() {
-                    slot.lateness
-                        .record(Instant::now().saturating_duration_since(next_deadline));
+                    // At `--speed max` there is no deadline: every tick counts as on time.
+                    let late = if tick_wall > Duration::ZERO {
+                        Instant::now().saturating_duration_since(next_deadline)
+                    } else {
+                        Duration::ZERO
+                    };
+                    slot.lateness.record(late);
                     slot.tick();
                 }
                 if let Some(sh) = self.shared.as_mut() {
@@ -740,7 +754,7 @@ pub fn run(
         let h = std::thread::Builder::new()
             .name(format!("tick-{t}"))
             .spawn(move || {
-                if let Some(p) = opts.realtime_priority.filter(|_| opts.speed.is_finite()) {
+                if let Some(p) = opts.realtime_priority.filter(|_| opts.speed <= 1.0) {
                     match super::wait::set_realtime(p) {
                         Ok(()) if t == 0 => {
                             tracing::info!("tick threads: SCHED_FIFO priority {p}")

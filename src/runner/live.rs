@@ -68,7 +68,8 @@ pub struct RunArgs {
     pub threads: Option<usize>,
     /// Do not ask for real-time scheduling. By default the tick threads run under SCHED_FIFO
     /// priority 10 when the process may (root or CAP_SYS_NICE; otherwise normal scheduling, said
-    /// at start), as PX4's POSIX build runs its tasks; never at `--speed max`.
+    /// at start), as PX4's POSIX build runs its tasks; only at `--speed` 1 or below (a faster run may keep
+    /// its thread busy, and must not starve its own clients of the CPU).
     #[arg(long)]
     pub no_realtime: bool,
     /// Run this many times faster than real time, or `max` (as fast as the CPU allows, each

@@ -175,6 +175,14 @@ impl Station {
         &self.output
     }
 
+    /// Run both links' transfer timers (mission upload, FTP) on `us` (a monotonic clock the
+    /// caller keeps: the wall clock when faster than real time) instead of vehicle time.
+    pub fn set_transfer_clock(&mut self, us: u64) {
+        for p in self.links.iter_mut() {
+            p.link.set_transfer_clock(us);
+        }
+    }
+
     /// The vehicle.
     pub fn vehicle(&self) -> &Vehicle {
         &self.vehicle
