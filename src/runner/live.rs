@@ -68,7 +68,8 @@ pub struct RunArgs {
     pub threads: Option<usize>,
     /// Do not ask for real-time scheduling. By default the tick threads run under SCHED_FIFO
     /// priority 10 when the process may (root or CAP_SYS_NICE; otherwise normal scheduling, said
-    /// at start), as PX4's POSIX build runs its tasks; never at `--speed max`.
+    /// at start), as PX4's POSIX build runs its tasks; only at `--speed` 1 or below (a faster run may keep
+    /// its thread busy, and must not starve its own clients of the CPU).
     #[arg(long)]
     pub no_realtime: bool,
     /// Run this many times faster than real time, or `max` (as fast as the CPU allows, each
@@ -433,6 +434,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     for (i, home) in (0..n).zip(homes) {
         let mut config = args.member_config(i, plan_home)?;
         config.home = home;
+        config.unix_start_us = unix_start_us;
         // The tlogs' paths are decided first: the vehicle's log protocol serves their directory.
         let tlog_paths = (!args.no_tlog).then(|| tlog_paths(&args, config.instance));
         config.tlogs = tlog_paths

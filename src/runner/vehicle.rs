@@ -148,6 +148,7 @@ impl Vehicle {
         let battery = Battery::new(battery_config(&params));
         let status = VehicleStatus {
             home: config.home,
+            unix_start_us: config.unix_start_us,
             custom_mode: autopilot.mode().custom_mode(),
             ..VehicleStatus::default()
         };
