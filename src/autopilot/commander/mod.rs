@@ -33,6 +33,8 @@ mod flight;
 mod return_flight;
 mod safety;
 #[cfg(test)]
+mod safety_tests;
+#[cfg(test)]
 mod tests;
 
 /// Below this height a landing descends at MPC_LAND_SPEED (m), PX4's MPC_LAND_ALT2-like.
