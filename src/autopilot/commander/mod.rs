@@ -35,6 +35,8 @@ mod return_flight;
 mod safety;
 mod manual_flight;
 #[cfg(test)]
+mod safety_tests;
+#[cfg(test)]
 mod tests;
 
 /// Below this height a landing descends at MPC_LAND_SPEED (m), PX4's MPC_LAND_ALT2-like.
