@@ -181,6 +181,12 @@ pub struct Scenario {
     pub failure: Vec<FailureConfig>,
     /// Fly a flight plan instead of holding `reference` (`[mission]`).
     pub mission: Option<MissionConfig>,
+    /// The navigation layer (`[nav]`: truth or the estimator; left out when default).
+    #[serde(skip_serializing_if = "crate::nav::headless::NavScenario::is_default")]
+    pub nav: crate::nav::headless::NavScenario,
+    /// Scheduled sensor failures (`[[sensor_failure]]`; left out when none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub sensor_failure: Vec<crate::sensors::failure::SensorFailureConfig>,
     /// Where it was read from (not part of the file).
     #[serde(skip)]
     pub source: Option<PathBuf>,
@@ -425,6 +431,8 @@ impl Scenario {
         let (mean, gusts) = self.wind.scaled();
         crate::disturbance::MeanWind::new(mean, &gusts)?;
         crate::disturbance::FailureSchedule::new(&self.failure)?;
+        self.nav.validate()?;
+        crate::sensors::failure::validate_schedule(&self.sensor_failure)?;
         if let Some(m) = &self.mission
             && m.file.as_os_str().is_empty()
         {

@@ -53,6 +53,7 @@ pub mod control;
 pub mod disturbance;
 pub mod frames;
 pub mod link;
+pub mod nav;
 pub mod paper;
 pub mod plan;
 pub mod plant;

@@ -67,6 +67,11 @@ struct SimArgs {
     /// Do not draw the PNG plots.
     #[arg(long)]
     no_plots: bool,
+    /// What the controller flies on: truth (the scenario's default) or estimated (the
+    /// navigation estimator on the simulated sensors; docs/nav.md). Same as
+    /// --set nav.source=estimated.
+    #[arg(long, value_parser = ["truth", "estimated"])]
+    nav: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -165,6 +170,11 @@ fn progress_bar(len: u64, template: &str, msg: &str) -> indicatif::ProgressBar {
 }
 
 fn cmd_sim(a: SimArgs) -> Result<()> {
+    let mut sets = a.sets.clone();
+    if let Some(n) = &a.nav {
+        sets.push(Override::parse_cli(&format!("nav.source={n}")).map_err(anyhow::Error::msg)?);
+    }
+    let a = SimArgs { sets, ..a };
     let scenario = Scenario::load_with(&a.scenario, &a.sets)?;
     if let Some(note) = sim::rate_note(a.rate, scenario.run.dt_s) {
         eprintln!("note: {note}");

@@ -806,6 +806,7 @@ mod tests {
                 ..Metrics::default()
             },
             recording: Recording::default(),
+            nav: None,
         }
     }
 

@@ -107,6 +107,9 @@ pub struct Sim {
     last_reference: Reference,
     crashed: bool,
     snapshot: Snapshot,
+    /// The state the controller sees on the next tick instead of the true one (a navigation
+    /// estimate), taken by that tick; `None`: the true state.
+    measured: Option<PlantState>,
 }
 
 impl Sim {
@@ -178,7 +181,14 @@ impl Sim {
             last_reference: reference,
             crashed: false,
             snapshot,
+            measured: None,
         })
+    }
+
+    /// Let the controller see `state` (paper frame) instead of the true state on the next tick
+    /// only (a navigation estimate). The plant, the disturbances and the snapshot stay true.
+    pub fn set_measured_state(&mut self, state: PlantState) {
+        self.measured = Some(state);
     }
 
     /// Advance one step of `dt`.
@@ -186,6 +196,8 @@ impl Sim {
         let t0 = self.time;
         let t0_s = t0.as_secs_f64();
         let x = self.state;
+        // What the controller sees: the true state unless a measured one was set for this tick.
+        let x_ctl = self.measured.take().unwrap_or(x);
 
         // 1. Scheduled failures switch at step boundaries.
         let rotors = &mut self.rotors;
@@ -201,17 +213,17 @@ impl Sim {
             Drive::Open(u) => (u, Engaged::Off, None),
             Drive::Closed(reference) => {
                 if self.engaged != Engaged::Position {
-                    self.controller.reset(&x, engage_u1, 0.0);
+                    self.controller.reset(&x_ctl, engage_u1, 0.0);
                 } else if on_ground {
                     // In ground contact the observer restarts every step, as an autopilot resets
                     // its integrators while landed: the ground holds the attitude the commanded
                     // moments would change, and the observer would integrate that difference
                     // without bound. The thrust states go on, so the law can still lift off.
                     let (u1, u1_dot) = self.controller.thrust_state();
-                    self.controller.reset(&x, u1, u1_dot);
+                    self.controller.reset(&x_ctl, u1, u1_dot);
                 }
                 self.last_reference = *reference;
-                let u = match self.controller.update(&x, reference, self.dt_s) {
+                let u = match self.controller.update(&x_ctl, reference, self.dt_s) {
                     Ok(u) => u,
                     Err(e) => {
                         control_error = Some(e);
@@ -222,13 +234,13 @@ impl Sim {
             }
             Drive::Attitude(target) => {
                 if self.engaged != Engaged::Attitude {
-                    self.attitude.reset(&x, engage_u1);
+                    self.attitude.reset(&x_ctl, engage_u1);
                 } else if on_ground {
                     // As for the position law.
                     let u1 = self.attitude.thrust_n();
-                    self.attitude.reset(&x, u1);
+                    self.attitude.reset(&x_ctl, u1);
                 }
-                let u = match self.attitude.update(&x, target, self.dt_s) {
+                let u = match self.attitude.update(&x_ctl, target, self.dt_s) {
                     Ok(u) => u,
                     Err(e) => {
                         control_error = Some(e);

@@ -15,6 +15,8 @@ const CORE: &[&str] = &[
     "src/disturbance",
     "src/autopilot",
     "src/sim.rs",
+    "src/nav",
+    "src/sensors",
 ];
 
 /// What the core must never name (in code; comments may explain why).

@@ -186,9 +186,9 @@ fn failure_injection_changes_the_rotor() {
     });
     assert!(on.is_some(), "rotor 1 restored");
     assert_eq!(
-        inject(&mut v, 4.0, 1.0, 0.0),
+        inject(&mut v, 4.0, 3.0, 0.0),
         Some(MavResult::MAV_RESULT_UNSUPPORTED),
-        "GPS is not simulated"
+        "GPS GARBAGE is not simulated"
     );
     let echo = v
         .set_param(

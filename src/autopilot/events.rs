@@ -64,6 +64,13 @@ pub enum AutopilotEvent {
     Mission(ExecEvent),
     /// A failure injection changed which rotors work ([`super::Autopilot::motor_failed`]).
     RotorsChanged,
+    /// A failure injection changed a sensor's failure (the vehicle hands it to the sensor model).
+    SensorFailure {
+        /// The sensor.
+        unit: crate::sensors::failure::SensorUnit,
+        /// Its failure now (OK: cleared).
+        failure: crate::sensors::failure::FailureType,
+    },
 }
 
 impl AutopilotEvent {

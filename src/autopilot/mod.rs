@@ -19,6 +19,7 @@ pub mod land_detector;
 pub mod mission_exec;
 pub mod mode;
 pub mod mode_state;
+pub mod nav_failsafe;
 pub mod offboard;
 pub mod params;
 

@@ -325,7 +325,7 @@ param_table! {
     ComDllExcept => "COM_DLL_EXCEPT", Int, 0, 0, 31, "", false, "Modes in which data link loss is ignored (bitmask, bits as COM_RCL_EXCEPT)", stored_only = true;
     ComOblRcAct => "COM_OBL_RC_ACT", Int, 0, 0, 7, "", false, "Failsafe action on offboard loss with manual control", long_description = "0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm. Offboard loss without manual control makes this vehicle hold (COM_OF_LOSS_T).", stored_only = true;
     ComFailActT => "COM_FAIL_ACT_T", Real, 5.0, 0.0, 25.0, "s", false, "Delay in Hold before a failsafe action", stored_only = true;
-    ComPosFsEph => "COM_POS_FS_EPH", Real, 5.0, -1.0, 400.0, "m", false, "Horizontal position accuracy above which the position is invalid (-1: never)", stored_only = true;
+    ComPosFsEph => "COM_POS_FS_EPH", Real, 5.0, -1.0, 400.0, "m", false, "Horizontal position accuracy above which the position is invalid (-1: never)";
     ComVelFsEvh => "COM_VEL_FS_EVH", Real, 1.0, 0.0, 100.0, "m/s", false, "Horizontal velocity accuracy above which the velocity is invalid", stored_only = true;
     ComLowBatAct => "COM_LOW_BAT_ACT", Int, 3, 0, 3, "", false, "Battery failsafe action (PX4 SITL starts with 3)", long_description = "0 Warning, 2 Land, 3 Return at the critical level and land at the emergency level.", stored_only = true;
     ComArmWoGps => "COM_ARM_WO_GPS", Int, 1, 0, 2, "", false, "Arming without a global position", long_description = "0 deny, 1 warn, 2 allow.", stored_only = true;
@@ -380,8 +380,11 @@ param_table! {
     NavMcAltRad => "NAV_MC_ALT_RAD", Real, 0.8, 0.05, 200.0, "m", false, "Vertical waypoint acceptance radius", stored_only = true;
     MisYawErr => "MIS_YAW_ERR", Real, 12.0, 0.0, 90.0, "deg", false, "Heading error accepted at a waypoint", stored_only = true;
     MisDist1wp => "MIS_DIST_1WP", Real, 900.0, -1.0, 10000.0, "m", false, "Largest distance from home to the first waypoint (-1: no limit)", stored_only = true;
-    Ekf2HgtRef => "EKF2_HGT_REF", Int, 1, 0, 3, "", false, "Height reference: 0 barometer, 1 GNSS, 2 range sensor, 3 vision (flight uses the true state)", stored_only = true;
+    Ekf2HgtRef => "EKF2_HGT_REF", Int, 1, 0, 3, "", false, "Estimator height reference: 0 barometer, 1 GNSS (2 range sensor, 3 vision: not simulated, the barometer)", long_description = "The other of barometer and GNSS takes over when the reference fails (docs/nav.md).";
     Ekf2GpsDelay => "EKF2_GPS_DELAY", Real, 110.0, 0.0, 300.0, "ms", false, "GPS measurement delay the estimator compensates", stored_only = true;
+    Ekf2NoaidTout => "EKF2_NOAID_TOUT", Int, 5_000_000, 500_000, 10_000_000, "us", false, "Estimator: dead reckoning without aiding this long, then the position is invalid";
+    ComPosFsDelay => "COM_POS_FS_DELAY", Int, 1, 1, 100, "s", false, "Position loss failsafe: the position invalid this long before the mode falls back (Land, Descend)";
+    SimNavSrc => "SIM_NAV_SRC", Int, 0, 0, 1, "", false, "What the flight code flies on: 0 the true state, 1 the estimator (ours; docs/nav.md)";
     SensBarAutocal => "SENS_BAR_AUTOCAL", Int, 1, 0, 1, "", false, "Calibrate the barometer offset to GNSS altitude", stored_only = true;
     SensEnGpssim => "SENS_EN_GPSSIM", Int, 1, 0, 1, "", false, "Simulated GPS on", reboot_required = true, stored_only = true;
     SensEnBarosim => "SENS_EN_BAROSIM", Int, 1, 0, 1, "", false, "Simulated barometer on", reboot_required = true, stored_only = true;

@@ -153,6 +153,13 @@ pub struct VehicleStatus {
     pub rotor_max_radps: f64,
     /// The setpoint the controller follows (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED).
     pub target: TargetStatus,
+    /// The navigation estimate (ESTIMATOR_STATUS), meaningful when `nav_known`.
+    pub nav: crate::nav::NavEstimate,
+    /// An estimator runs (else ESTIMATOR_STATUS reports every solution good).
+    pub nav_known: bool,
+    /// Sensors whose SYS_STATUS health bit is cleared, in FAILURE_UNIT order (gyro, accel, mag,
+    /// baro, GPS): a failure the sensor itself notices, or no sample within its timeout.
+    pub sensor_unhealthy: [bool; 5],
 }
 
 /// The controller's setpoint, in MAVLink frames: the reference it tracks (position, velocity,
@@ -212,6 +219,9 @@ impl Default for VehicleStatus {
             rotor_speeds_radps: [0.0; 4],
             rotor_max_radps: 1.0,
             target: TargetStatus::default(),
+            nav: crate::nav::NavEstimate::default(),
+            nav_known: false,
+            sensor_unhealthy: [false; 5],
         }
     }
 }
@@ -522,8 +532,21 @@ pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     })
 }
 
+/// SYS_STATUS bits of the gyro, accel, mag, baro and GPS (FAILURE_UNIT order).
+const SENSOR_BITS: [u32; 5] = [1, 2, 4, 8, 32];
+/// SYS_STATUS AHRS bit (the estimator's attitude).
+const SENSOR_AHRS: u32 = 0x20_0000;
+
 fn sys_status(st: &VehicleStatus) -> MavMessage {
     let mut health = SENSORS;
+    for (bit, unhealthy) in SENSOR_BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            health &= !bit;
+        }
+    }
+    if st.nav_known && !st.nav.flags.attitude {
+        health &= !SENSOR_AHRS;
+    }
     if st.rotor_effectiveness.iter().any(|e| *e < 0.999) {
         health &= !SENSOR_MOTORS;
     }
@@ -739,6 +762,19 @@ const HIGHRES_IMU_FIELDS: u16 = 0x1BFF;
 /// horizontal positions: the vehicle flies on its true state, so all are good all the time.
 const ESTIMATOR_FLAGS: u16 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 256 | 512;
 
+/// HIGHRES_IMU `fields_updated` without the fields of unhealthy sensors (accel bits 0-2, gyro
+/// 3-5, mag 6-8, baro 9, 11, 12).
+fn highres_fields(st: &VehicleStatus) -> u16 {
+    const BITS: [u16; 5] = [0x0038, 0x0007, 0x01C0, 0x1A00, 0];
+    let mut f = HIGHRES_IMU_FIELDS;
+    for (b, unhealthy) in BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            f &= !b;
+        }
+    }
+    f
+}
+
 fn i16_of(x: f64) -> i16 {
     x.round().clamp(-32767.0, 32767.0) as i16
 }
@@ -771,7 +807,7 @@ fn highres_imu(st: &VehicleStatus) -> MavMessage {
         diff_pressure: 0.0,
         pressure_alt: s.baro.pressure_alt_m as f32,
         temperature: s.baro.temperature_degc as f32,
-        fields_updated: HighresImuUpdatedFlags::from_bits_retain(HIGHRES_IMU_FIELDS),
+        fields_updated: HighresImuUpdatedFlags::from_bits_retain(highres_fields(st)),
         id: 0,
     })
 }
@@ -1008,20 +1044,49 @@ fn actuator_output_status(st: &VehicleStatus) -> MavMessage {
     })
 }
 
-/// ESTIMATOR_STATUS (230): no estimator runs (the vehicle flies on its true state), so every
-/// solution flag is good, the innovation test ratios are 0 and the accuracies exact.
+/// ESTIMATOR_STATUS flags of an estimate: attitude (1), horizontal (2) and vertical (4)
+/// velocity, relative and absolute horizontal position and both predicted ones (8, 16, 256,
+/// 512), absolute and above-ground height (32, 64), constant position mode without horizontal
+/// aiding (128), GPS glitch (1024).
+pub fn estimator_flags(f: &crate::nav::NavFlags) -> u16 {
+    let mut bits = 0u16;
+    for (on, b) in [
+        (f.attitude, 1),
+        (f.velocity_horiz, 2),
+        (f.velocity_vert, 4),
+        (f.pos_horiz, 8 | 16 | 256 | 512),
+        (f.pos_vert, 32 | 64),
+        (!f.pos_horiz, 128),
+        (f.gps_glitch, 1024),
+    ] {
+        if on {
+            bits |= b;
+        }
+    }
+    bits
+}
+
+/// ESTIMATOR_STATUS (230): the estimator's flags, test ratios and accuracies; without an
+/// estimator (no sensor model behind the status) every solution flag is good and the accuracies
+/// exact.
 fn estimator_status(st: &VehicleStatus) -> MavMessage {
+    let (flags, r, eph, epv) = if st.nav_known {
+        let n = &st.nav;
+        (estimator_flags(&n.flags), n.ratios, n.eph_m, n.epv_m)
+    } else {
+        (ESTIMATOR_FLAGS, crate::nav::TestRatios::default(), 0.0, 0.0)
+    };
     MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
         time_usec: st.time_us,
-        vel_ratio: 0.0,
-        pos_horiz_ratio: 0.0,
-        pos_vert_ratio: 0.0,
-        mag_ratio: 0.0,
+        vel_ratio: r.vel as f32,
+        pos_horiz_ratio: r.pos_horiz as f32,
+        pos_vert_ratio: r.pos_vert as f32,
+        mag_ratio: r.mag as f32,
         hagl_ratio: 0.0,
         tas_ratio: 0.0,
-        pos_horiz_accuracy: 0.0,
-        pos_vert_accuracy: 0.0,
-        flags: EstimatorStatusFlags::from_bits_retain(ESTIMATOR_FLAGS),
+        pos_horiz_accuracy: eph as f32,
+        pos_vert_accuracy: epv as f32,
+        flags: EstimatorStatusFlags::from_bits_retain(flags),
     })
 }
 

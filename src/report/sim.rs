@@ -174,6 +174,17 @@ impl SimOutcome {
             r.realtime_factor(),
             out.display()
         );
+        if let Some(n) = &r.nav {
+            let _ = writeln!(
+                s,
+                "navigation: controller on the {} state; max steady-state error norm on the truth {:.4} m, on the estimate {:.4} m; estimation error max {:.4} m, rms {:.4} m",
+                n.source.name(),
+                r.metrics.max_pos_error_norm_m,
+                n.metrics_on_estimate.max_pos_error_norm_m,
+                n.max_estimation_error_m,
+                n.rms_estimation_error_m
+            );
+        }
         if let Some(m) = &self.mission {
             let _ = writeln!(
                 s,

@@ -32,6 +32,10 @@ pub struct Summary {
     /// A flight plan's per-leg tracking, when the scenario flies one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mission: Option<MissionReport>,
+    /// With `[nav]` or sensor failures: the metric on the estimate beside `metrics` (on the
+    /// truth), and the estimation error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav: Option<crate::runner::batch::NavReport>,
     pub crate_version: &'static str,
 }
 
@@ -65,6 +69,7 @@ impl Summary {
             realtime_factor: r.realtime_factor(),
             metrics: r.metrics,
             mission: None,
+            nav: r.nav,
             crate_version: env!("CARGO_PKG_VERSION"),
         }
     }

@@ -180,6 +180,79 @@ impl MetricsAcc {
     }
 }
 
+/// The navigation layer's part of a headless run with `[nav]` or `[[sensor_failure]]`: the
+/// metric on what the controller believed beside the metric on the truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct NavReport {
+    /// What the controller flew on.
+    pub source: crate::nav::NavSource,
+    /// The same metrics with the estimated state in place of the true one (`|| p_hat - p_d ||`).
+    pub metrics_on_estimate: Metrics,
+    /// Largest and RMS `|| p_hat - p ||` over the steady-state window (m).
+    pub max_estimation_error_m: f64,
+    /// RMS estimation error over the window (m).
+    pub rms_estimation_error_m: f64,
+}
+
+/// [`NavReport`] accumulated step by step.
+struct NavAcc {
+    rig: crate::nav::headless::NavRig,
+    metrics: MetricsAcc,
+    from: SimTime,
+    max_err: f64,
+    sum_sq: f64,
+    n: u64,
+}
+
+impl NavAcc {
+    fn new(s: &Scenario, sim: &Sim) -> Option<Self> {
+        if s.nav.is_default() && s.sensor_failure.is_empty() {
+            return None;
+        }
+        Some(NavAcc {
+            rig: crate::nav::headless::NavRig::new(&s.nav, &s.sensor_failure, s.run.seed, sim),
+            metrics: MetricsAcc::new(s.run.steady_state_from_s),
+            from: SimTime::from_secs_f64(s.run.steady_state_from_s),
+            max_err: 0.0,
+            sum_sq: 0.0,
+            n: 0,
+        })
+    }
+
+    /// The estimate the next tick starts from, handed to the controller when it flies on it.
+    fn before(&mut self, sim: &mut Sim) -> crate::plant::PlantState {
+        self.rig.before_tick(sim);
+        self.rig.estimate_paper()
+    }
+
+    fn after(&mut self, sim: &Sim, snap: &Snapshot, estimate: crate::plant::PlantState) {
+        self.metrics.step(&Snapshot {
+            state: estimate,
+            ..*snap
+        });
+        let e = (estimate.pos_m - snap.state.pos_m).norm();
+        if snap.time >= self.from {
+            self.max_err = self.max_err.max(e);
+            self.sum_sq += e * e;
+            self.n += 1;
+        }
+        self.rig.after_tick(sim);
+    }
+
+    fn finish(self) -> NavReport {
+        NavReport {
+            source: self.rig.source(),
+            metrics_on_estimate: self.metrics.finish(),
+            max_estimation_error_m: self.max_err,
+            rms_estimation_error_m: if self.n > 0 {
+                (self.sum_sq / self.n as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+        }
+    }
+}
+
 /// The result of a headless run.
 pub struct BatchResult {
     pub scenario: Scenario,
@@ -191,6 +264,8 @@ pub struct BatchResult {
     pub metrics: Metrics,
     /// The rows kept in memory at `BatchOptions::record_rate_hz` (empty when it is 0).
     pub recording: Recording,
+    /// The navigation layer's report, when the scenario has `[nav]` or sensor failures.
+    pub nav: Option<NavReport>,
 }
 
 impl BatchResult {
@@ -260,9 +335,16 @@ pub fn run_with(
     let mut metrics = MetricsAcc::new(s.run.steady_state_from_s);
     let progress_every = (steps / 100).max(1);
     let start = Instant::now();
+    let mut nav = NavAcc::new(&s, &sim);
     for k in 0..steps {
+        let estimate = nav.as_mut().map(|n| n.before(&mut sim));
         let snap = sim.tick(Drive::Closed(&reference));
         metrics.step(snap);
+        if let (Some(n), Some(e)) = (nav.as_mut(), estimate) {
+            let snap = *snap;
+            n.after(&sim, &snap, e);
+        }
+        let snap = sim.snapshot();
         sink.step(snap).map_err(RunError::Sink)?;
         if record_every > 0 && k % record_every == 0 {
             recording.push(snap);
@@ -286,6 +368,7 @@ pub fn run_with(
         wall_s,
         metrics: m,
         recording,
+        nav: nav.map(NavAcc::finish),
         scenario: s,
     })
 }

@@ -219,6 +219,7 @@ pub fn run_with(
         wall_s,
         metrics: m,
         recording,
+        nav: None,
         scenario: s_out,
     };
     Ok((result, report))

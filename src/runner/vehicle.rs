@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 use super::config::VehicleConfig;
 use crate::autopilot::gain_table;
 use crate::autopilot::mission_exec::MissionRunState;
+use crate::autopilot::nav_failsafe::NavView;
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
     Autopilot, AutopilotEvent, CommandOutcome, DriveRequest, EventQueue, Param, ParamTable,
@@ -24,8 +25,11 @@ use crate::link::logs::LogSource;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
 use crate::link::telemetry::TargetStatus;
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
+use crate::nav::{Estimator, HeightSource, NavConfig, NavSource};
+use crate::plant::PlantState;
 use crate::plant::RotorConfig;
 use crate::runner::logs::TlogDir;
+use crate::sensors::failure::SensorUnit;
 use crate::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::{Drive, Sim};
 
@@ -52,8 +56,11 @@ pub struct Vehicle {
     mission: MissionProtocol,
     /// The autopilot's events not yet taken by the station ([`Vehicle::take_events`]).
     events: EventQueue,
-    /// What the sensors read (telemetry only: the flight code uses the true state).
+    /// What the sensors read.
     sensors: Sensors,
+    /// The navigation estimator on those samples (always running: its flags drive the
+    /// navigation failsafe; `SIM_NAV_SRC` says whether the flight code flies on it).
+    nav: Estimator,
     /// The tlogs the log protocol serves.
     logs: Option<TlogDir>,
 }
@@ -113,6 +120,7 @@ impl Vehicle {
             &params,
             sim.params().gravity_mps2,
         ));
+        let nav = Estimator::new(nav_config(&params, sim.params().gravity_mps2));
         let autopilot = Autopilot::new(config.home);
         let status = VehicleStatus {
             home: config.home,
@@ -134,6 +142,7 @@ impl Vehicle {
             }),
             events: EventQueue::new(),
             sensors,
+            nav,
             logs: (!config.tlogs.is_empty()).then(|| TlogDir::new(config.tlogs.clone())),
         };
         v.refresh_status();
@@ -176,12 +185,54 @@ impl Vehicle {
             if e == AutopilotEvent::RotorsChanged {
                 self.apply_rotors();
             }
+            if let AutopilotEvent::SensorFailure { unit, failure } = e {
+                let now = self.time_us();
+                self.sensors.set_failure(unit, failure, now);
+            }
             self.events.push(e);
         }
     }
 
+    /// What the flight code flies on (`SIM_NAV_SRC`).
+    pub fn nav_source(&self) -> NavSource {
+        NavSource::from_param(self.params.i(Param::SimNavSrc))
+    }
+
+    /// The estimator's state in the paper frame (what the controller sees with
+    /// `SIM_NAV_SRC` = 1).
+    fn estimated_state(&self) -> PlantState {
+        let e = self.nav.estimate();
+        PlantState {
+            pos_m: frames::ned_to_nwu(e.pos_ned_m),
+            vel_mps: frames::ned_to_nwu(e.vel_ned_mps),
+            euler_rad: frames::euler_ned_to_paper(e.euler_ned_rad),
+            rates_radps: frames::rates_frd_to_flu(e.rates_frd_radps),
+        }
+    }
+
+    /// The estimator as the autopilot's failsafe sees it.
+    fn nav_view(&self) -> NavView {
+        let e = self.nav.estimate();
+        let now = self.time_us();
+        let f = self.sensors.failures();
+        let ok = |u: SensorUnit| f.healthy(u) && self.nav.sensor_fresh(u, now);
+        NavView {
+            known: true,
+            flags: e.flags,
+            eph_m: e.eph_m,
+            height_source: e.height_source,
+            gps_ok: ok(SensorUnit::Gps)
+                && self.sensors.outputs().gps.fix == crate::sensors::GpsFix::Fix3d,
+            mag_ok: ok(SensorUnit::Mag),
+        }
+    }
+
     fn view(&self) -> VehicleView {
-        let st = self.sim.state();
+        let truth = *self.sim.state();
+        let st = match self.nav_source() {
+            NavSource::Truth => truth,
+            NavSource::Estimated => self.estimated_state(),
+        };
         let snap = self.sim.snapshot();
         VehicleView {
             time_us: self.time_us(),
@@ -192,6 +243,7 @@ impl Vehicle {
             crashed: snap.crashed,
             hover_thrust_n: self.hover_thrust_n,
             thrust_n: snap.u_cmd[0],
+            nav: self.nav_view(),
         }
     }
 
@@ -237,6 +289,10 @@ impl Vehicle {
         let dt = self.sim.dt_s();
         let request = self.autopilot.step(&view, &self.params, dt);
         self.drain_autopilot();
+        if self.nav_source() == NavSource::Estimated {
+            let measured = self.estimated_state();
+            self.sim.set_measured_state(measured);
+        }
         match request {
             DriveRequest::Idle => {
                 self.sim.tick(Drive::Idle);
@@ -305,6 +361,12 @@ impl Vehicle {
             home: s.home,
         });
         s.sensors = *self.sensors.outputs();
+        s.nav = *self.nav.update(s.time_us, &s.sensors, &s.home);
+        s.nav_known = true;
+        for unit in SensorUnit::ALL {
+            s.sensor_unhealthy[unit as usize] =
+                !(s.sensors.failures.healthy(unit) && self.nav.sensor_fresh(unit, s.time_us));
+        }
         s.rotor_speeds_radps = self.sim.rotor_speeds_radps();
         let pp = self.sim.params();
         s.rotor_max_radps = self
@@ -385,6 +447,10 @@ impl Vehicle {
             }
             SimDragEn => self.sim.set_drag(self.params.i(SimDragEn) != 0),
             SimMot1Eff | SimMot2Eff | SimMot3Eff | SimMot4Eff => self.apply_rotors(),
+            Ekf2HgtRef | Ekf2NoaidTout => {
+                let g = self.sim.params().gravity_mps2;
+                self.nav.configure(nav_config(&self.params, g));
+            }
             _ if crate::sensors::params::is_sensor_param(p) => {
                 let g = self.sim.params().gravity_mps2;
                 self.sensors
@@ -408,6 +474,15 @@ impl Vehicle {
     /// The simulation (read-only): its last snapshot is the step just flown.
     pub fn sim(&self) -> &Sim {
         &self.sim
+    }
+}
+
+/// The estimator's configuration from the parameters.
+fn nav_config(params: &ParamTable, gravity_mps2: f64) -> NavConfig {
+    NavConfig {
+        hgt_ref: HeightSource::from_hgt_ref(params.i(Param::Ekf2HgtRef)),
+        noaid_timeout_us: u64::try_from(params.i(Param::Ekf2NoaidTout)).unwrap_or(5_000_000),
+        gravity_mps2,
     }
 }
 

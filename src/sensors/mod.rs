@@ -27,6 +27,7 @@
 //! The flight code does not read these samples: it flies on the true state.
 
 pub mod atmosphere;
+pub mod failure;
 pub mod geomag;
 pub mod params;
 
@@ -36,6 +37,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::frames::{self, Geodetic};
+use failure::{FailureType, SensorFailures, SensorUnit};
 
 /// Past states kept for the GPS delay: one per tick, so at a 1 kHz tick the longest delay that
 /// can be honoured is 1.023 s (the parameter allows 500 ms). A longer look-back reads the oldest.
@@ -255,6 +257,9 @@ pub struct SensorOutputs {
     pub gps: GpsSample,
     /// True kinematic acceleration over the last tick (m/s^2, NED; ground truth).
     pub accel_ned_mps2: Vector3<f64>,
+    /// The injected failures in force ([`failure`]); their health bits are
+    /// [`SensorFailures::healthy`].
+    pub failures: SensorFailures,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -264,13 +269,15 @@ struct Past {
     vel_ned_mps: Vector3<f64>,
 }
 
-/// One random stream per sensor.
+/// One random stream per sensor, and one for GARBAGE failures (so a failure leaves the
+/// sensors' own noise unchanged).
 #[derive(Debug)]
 struct Streams {
     imu: StdRng,
     mag: StdRng,
     baro: StdRng,
     gps: StdRng,
+    garbage: StdRng,
 }
 
 impl Streams {
@@ -282,6 +289,7 @@ impl Streams {
             mag: stream(1),
             baro: stream(2),
             gps: stream(3),
+            garbage: stream(4),
         }
     }
 }
@@ -325,6 +333,20 @@ pub struct Sensors {
     /// Index of the newest entry of `history`, and how many are filled.
     history_head: usize,
     history_len: usize,
+    /// Samples due so far per sensor (`FAILURE_UNIT` order; SLOW keeps every 10th).
+    due_count: [u64; 5],
+    /// The readings at the moment each STUCK failure started.
+    stuck: SensorOutputs,
+}
+
+/// Uniform random in `[-scale, scale]` per component.
+fn garbage3(rng: &mut StdRng, scale: f64) -> Vector3<f64> {
+    use rand::RngExt;
+    Vector3::new(
+        rng.random_range(-scale..=scale),
+        rng.random_range(-scale..=scale),
+        rng.random_range(-scale..=scale),
+    )
 }
 
 impl Sensors {
@@ -342,7 +364,53 @@ impl Sensors {
             history: vec![Past::default(); GPS_HISTORY_LEN].into_boxed_slice(),
             history_head: 0,
             history_len: 0,
+            due_count: [0; 5],
+            stuck: SensorOutputs::default(),
         }
+    }
+
+    /// Inject `failure` into `unit` from `now_us` (OK clears it); see [`failure`]. True when
+    /// it changed. STUCK freezes the readings of now; GPS OFF reports no fix at once.
+    pub fn set_failure(&mut self, unit: SensorUnit, failure: FailureType, now_us: u64) -> bool {
+        if !self.out.failures.set(unit, failure, now_us) {
+            return false;
+        }
+        if failure == FailureType::Stuck {
+            match unit {
+                SensorUnit::Gyro => {
+                    self.stuck.imu.gyro_frd_radps = self.out.imu.gyro_frd_radps;
+                }
+                SensorUnit::Accel => {
+                    self.stuck.imu.accel_frd_mps2 = self.out.imu.accel_frd_mps2;
+                }
+                SensorUnit::Mag => self.stuck.mag = self.out.mag,
+                SensorUnit::Baro => self.stuck.baro = self.out.baro,
+                SensorUnit::Gps => self.stuck.gps = self.out.gps,
+            }
+        }
+        if unit == SensorUnit::Gps && failure == FailureType::Off {
+            self.out.gps.fix = GpsFix::NoFix;
+            self.out.gps.satellites = 0;
+            self.out.gps.eph_m = NO_FIX_ACCURACY;
+            self.out.gps.epv_m = NO_FIX_ACCURACY;
+            self.out.gps.hdop = NO_FIX_ACCURACY;
+            self.out.gps.vdop = NO_FIX_ACCURACY;
+            self.out.gps.speed_accuracy_mps = NO_FIX_ACCURACY;
+        }
+        true
+    }
+
+    /// The failures in force.
+    pub fn failures(&self) -> &SensorFailures {
+        &self.out.failures
+    }
+
+    /// Count a due sample of `unit` and say whether its failure lets it through.
+    fn deliver(&mut self, unit: SensorUnit, now_us: u64) -> bool {
+        let i = unit as usize;
+        let count = self.due_count[i];
+        self.due_count[i] += 1;
+        self.out.failures.delivers(unit, count, now_us)
     }
 
     /// The configuration in force.
@@ -409,43 +477,132 @@ impl Sensors {
         let specific_force_ned = accel_ned - Vector3::new(0.0, 0.0, cfg.gravity_mps2);
         let specific_force_frd = to_ned.inverse() * specific_force_ned;
         self.out.accel_ned_mps2 = accel_ned;
-        self.out.imu = ImuSample {
-            time_us: t,
-            accel_frd_mps2: specific_force_frd
-                + cfg.accel_bias_frd_mps2
-                + noise3(&mut self.rng.imu, cfg.accel_noise_mps2),
-            gyro_frd_radps: truth.rates_frd_radps
-                + cfg.gyro_bias_frd_radps
-                + noise3(&mut self.rng.imu, cfg.gyro_noise_radps),
-            temperature_degc: air_temp_degc,
-        };
+        let accel = specific_force_frd
+            + cfg.accel_bias_frd_mps2
+            + noise3(&mut self.rng.imu, cfg.accel_noise_mps2);
+        let gyro = truth.rates_frd_radps
+            + cfg.gyro_bias_frd_radps
+            + noise3(&mut self.rng.imu, cfg.gyro_noise_radps);
+        let f = self.out.failures;
+        if !f.any() {
+            self.out.imu = ImuSample {
+                time_us: t,
+                accel_frd_mps2: accel,
+                gyro_frd_radps: gyro,
+                temperature_degc: air_temp_degc,
+            };
+        } else {
+            let deliver_accel = self.deliver(SensorUnit::Accel, t);
+            let deliver_gyro = self.deliver(SensorUnit::Gyro, t);
+            if deliver_accel {
+                self.out.imu.accel_frd_mps2 = match f.get(SensorUnit::Accel) {
+                    FailureType::Stuck => self.stuck.imu.accel_frd_mps2,
+                    FailureType::Garbage => {
+                        garbage3(&mut self.rng.garbage, failure::GARBAGE_ACCEL_MPS2)
+                    }
+                    FailureType::Wrong => accel + Vector3::repeat(failure::WRONG_ACCEL_BIAS_MPS2),
+                    _ => accel,
+                };
+            }
+            if deliver_gyro {
+                self.out.imu.gyro_frd_radps = match f.get(SensorUnit::Gyro) {
+                    FailureType::Stuck => self.stuck.imu.gyro_frd_radps,
+                    FailureType::Garbage => {
+                        garbage3(&mut self.rng.garbage, failure::GARBAGE_GYRO_RADPS)
+                    }
+                    FailureType::Wrong => gyro + Vector3::repeat(failure::WRONG_GYRO_BIAS_RADPS),
+                    _ => gyro,
+                };
+            }
+            if deliver_accel || deliver_gyro {
+                self.out.imu.time_us = t;
+                self.out.imu.temperature_degc = air_temp_degc;
+            }
+        }
 
         if t >= self.next_mag_us {
             let field_ned = self.field_at(&truth.home);
-            self.out.mag = MagSample {
-                time_us: t,
-                field_frd_gauss: to_ned.inverse() * field_ned
-                    + cfg.mag_offset_frd_gauss
-                    + noise3(&mut self.rng.mag, cfg.mag_noise_gauss),
-            };
+            let field = to_ned.inverse() * field_ned
+                + cfg.mag_offset_frd_gauss
+                + noise3(&mut self.rng.mag, cfg.mag_noise_gauss);
+            if self.deliver(SensorUnit::Mag, t) {
+                let field_frd_gauss = match self.out.failures.get(SensorUnit::Mag) {
+                    FailureType::Stuck => self.stuck.mag.field_frd_gauss,
+                    FailureType::Garbage => {
+                        garbage3(&mut self.rng.garbage, failure::GARBAGE_MAG_GAUSS)
+                    }
+                    // 90 degrees about body z: x' = -y, y' = x.
+                    FailureType::Wrong => Vector3::new(-field.y, field.x, field.z),
+                    _ => field,
+                };
+                self.out.mag = MagSample {
+                    time_us: t,
+                    field_frd_gauss,
+                };
+            }
             self.next_mag_us = next_due(self.next_mag_us, period_us(cfg.mag_rate_hz), t);
         }
 
         if t >= self.next_baro_us {
-            let pressure_pa = atmosphere::pressure_pa(alt_amsl_m)
+            let kind = self.out.failures.get(SensorUnit::Baro);
+            let baro_alt_m = match kind {
+                FailureType::Wrong => alt_amsl_m + failure::WRONG_BARO_ALT_M,
+                FailureType::Delayed => {
+                    truth.home.alt_amsl_m
+                        - self
+                            .state_at(t.saturating_sub(failure::DELAYED_US))
+                            .pos_ned_m
+                            .z
+                }
+                _ => alt_amsl_m,
+            };
+            let pressure_pa = atmosphere::pressure_pa(baro_alt_m)
                 + cfg.baro_offset_pa
                 + noise1(&mut self.rng.baro, cfg.baro_noise_pa);
-            self.out.baro = BaroSample {
-                time_us: t,
-                pressure_pa,
-                temperature_degc: air_temp_degc + cfg.baro_temp_offset_degc,
-                pressure_alt_m: atmosphere::pressure_altitude_m(pressure_pa),
-            };
+            if self.deliver(SensorUnit::Baro, t) {
+                self.out.baro = match kind {
+                    FailureType::Stuck => BaroSample {
+                        time_us: t,
+                        ..self.stuck.baro
+                    },
+                    FailureType::Garbage => {
+                        use rand::RngExt;
+                        let (lo, hi) = failure::GARBAGE_BARO_PA;
+                        let p = self.rng.garbage.random_range(lo..=hi);
+                        BaroSample {
+                            time_us: t,
+                            pressure_pa: p,
+                            temperature_degc: self.rng.garbage.random_range(-40.0..=85.0),
+                            pressure_alt_m: atmosphere::pressure_altitude_m(p),
+                        }
+                    }
+                    _ => BaroSample {
+                        time_us: t,
+                        pressure_pa,
+                        temperature_degc: air_temp_degc + cfg.baro_temp_offset_degc,
+                        pressure_alt_m: atmosphere::pressure_altitude_m(pressure_pa),
+                    },
+                };
+            }
             self.next_baro_us = next_due(self.next_baro_us, period_us(cfg.baro_rate_hz), t);
         }
 
         if t >= self.next_gps_us {
-            self.out.gps = self.gps_sample(t, &truth.home);
+            let sample = self.gps_sample(t, &truth.home);
+            if self.deliver(SensorUnit::Gps, t) {
+                self.out.gps = match self.out.failures.get(SensorUnit::Gps) {
+                    FailureType::Stuck => self.stuck.gps,
+                    FailureType::Wrong => GpsSample {
+                        lat_deg: sample.lat_deg + failure::WRONG_GPS_DEG,
+                        lon_deg: sample.lon_deg + failure::WRONG_GPS_DEG,
+                        alt_amsl_m: sample.alt_amsl_m + failure::WRONG_GPS_ALT_M,
+                        vel_ned_mps: sample.vel_ned_mps
+                            + Vector3::from(failure::WRONG_GPS_VEL_NED_MPS),
+                        ..sample
+                    },
+                    _ => sample,
+                };
+            }
             self.next_gps_us = next_due(self.next_gps_us, period_us(cfg.gps_rate_hz), t);
         }
     }
@@ -486,7 +643,12 @@ impl Sensors {
 
     fn gps_sample(&mut self, now_us: u64, home: &Geodetic) -> GpsSample {
         let cfg = self.config;
-        let past = self.state_at(now_us.saturating_sub(cfg.gps_delay_us));
+        let delay_us = if self.out.failures.get(SensorUnit::Gps) == FailureType::Delayed {
+            cfg.gps_delay_us + failure::DELAYED_US
+        } else {
+            cfg.gps_delay_us
+        };
+        let past = self.state_at(now_us.saturating_sub(delay_us));
         let rng = &mut self.rng.gps;
         let pos_noise = Vector3::new(
             noise1(rng, cfg.gps_noise_h_m),

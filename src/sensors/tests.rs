@@ -286,3 +286,135 @@ fn a_feed_at_the_same_time_changes_nothing() {
     s.feed(&at_rest(500));
     assert_eq!(*s.outputs(), before);
 }
+
+mod failures {
+    use super::*;
+    use crate::sensors::failure::{FailureType, SensorUnit};
+
+    fn hover(time_us: u64) -> Truth {
+        Truth {
+            pos_ned_m: Vector3::new(1.0, 2.0, -10.0),
+            ..at_rest(time_us)
+        }
+    }
+
+    #[test]
+    fn gps_off_stops_samples_and_reports_no_fix_then_ok_restores() {
+        let mut s = Sensors::new(SensorConfig::default());
+        run(&mut s, 1000, |k| hover(k * DT_US), |_| {});
+        let t_fail = s.outputs().gps.time_us;
+        assert!(s.set_failure(SensorUnit::Gps, FailureType::Off, 1_000_000));
+        assert_eq!(s.outputs().gps.fix, GpsFix::NoFix);
+        assert_eq!(s.outputs().gps.satellites, 0);
+        run(&mut s, 2000, |k| hover(1_000_000 + k * DT_US), |_| {});
+        assert_eq!(s.outputs().gps.time_us, t_fail, "no new GPS samples");
+        assert!(!s.failures().healthy(SensorUnit::Gps));
+        assert!(s.outputs().baro.time_us > t_fail, "the other sensors go on");
+        s.set_failure(SensorUnit::Gps, FailureType::Ok, 3_000_000);
+        run(&mut s, 500, |k| hover(3_000_000 + k * DT_US), |_| {});
+        assert_eq!(s.outputs().gps.fix, GpsFix::Fix3d);
+        assert!(s.outputs().gps.time_us > 3_000_000);
+        assert!(s.failures().healthy(SensorUnit::Gps));
+    }
+
+    #[test]
+    fn stuck_repeats_the_reading_of_the_injection() {
+        let mut s = Sensors::new(SensorConfig::default());
+        run(&mut s, 500, |k| hover(k * DT_US), |_| {});
+        let before = *s.outputs();
+        s.set_failure(SensorUnit::Baro, FailureType::Stuck, 500_000);
+        s.set_failure(SensorUnit::Gyro, FailureType::Stuck, 500_000);
+        run(&mut s, 500, |k| hover(500_000 + k * DT_US), |_| {});
+        let o = s.outputs();
+        assert_eq!(o.baro.pressure_pa, before.baro.pressure_pa);
+        assert!(o.baro.time_us > before.baro.time_us, "it still arrives");
+        assert_eq!(o.imu.gyro_frd_radps, before.imu.gyro_frd_radps);
+        assert_ne!(
+            o.imu.accel_frd_mps2, before.imu.accel_frd_mps2,
+            "accel not stuck"
+        );
+    }
+
+    #[test]
+    fn garbage_is_far_beyond_the_noise_and_wrong_is_a_plausible_offset() {
+        let mut s = Sensors::new(SensorConfig::default());
+        run(&mut s, 200, |k| hover(k * DT_US), |_| {});
+        s.set_failure(SensorUnit::Accel, FailureType::Garbage, 200_000);
+        let mut xs = Vec::new();
+        run(
+            &mut s,
+            1000,
+            |k| hover(200_000 + k * DT_US),
+            |s| {
+                xs.push(s.outputs().imu.accel_frd_mps2.x);
+            },
+        );
+        let (_, std) = mean_std(&xs);
+        assert!(std > 50.0, "garbage std {std}");
+        s.set_failure(SensorUnit::Accel, FailureType::Ok, 1_200_000);
+        let home = Geodetic::default();
+        let clean = *s.outputs();
+        s.set_failure(SensorUnit::Gps, FailureType::Wrong, 1_200_000);
+        run(&mut s, 1000, |k| hover(1_200_000 + k * DT_US), |_| {});
+        let g = s.outputs().gps;
+        assert!((g.lat_deg - home.lat_deg - 1.0).abs() < 1e-3);
+        assert!((g.lon_deg - home.lon_deg - 1.0).abs() < 1e-3);
+        assert!((g.alt_amsl_m - clean.gps.alt_amsl_m - 100.0).abs() < 5.0);
+        assert!((g.vel_ned_mps - Vector3::new(5.0, -8.0, 2.0)).norm() < 0.5);
+        assert!(s.failures().healthy(SensorUnit::Gps), "WRONG looks healthy");
+    }
+
+    #[test]
+    fn slow_and_intermittent_thin_the_samples_and_delayed_baro_reads_the_past() {
+        let mut s = Sensors::new(SensorConfig::default());
+        s.set_failure(SensorUnit::Mag, FailureType::Slow, 0);
+        s.set_failure(SensorUnit::Gps, FailureType::Intermittent, 0);
+        let (mut mags, mut gpss) = (0, 0);
+        let (mut last_mag, mut last_gps) = (u64::MAX, u64::MAX);
+        run(
+            &mut s,
+            10_000,
+            |k| at_rest(k * DT_US),
+            |s| {
+                let o = s.outputs();
+                if o.mag.time_us != last_mag {
+                    mags += 1;
+                    last_mag = o.mag.time_us;
+                }
+                if o.gps.time_us != last_gps {
+                    gpss += 1;
+                    last_gps = o.gps.time_us;
+                }
+            },
+        );
+        assert_eq!(mags, 50, "50 Hz / 10 for 10 s");
+        assert!((38..=42).contains(&gpss), "8 Hz half the time: {gpss}");
+        // Climbing at 1 m/s: a delayed barometer reads 0.5 m lower.
+        let climb = |k: u64| Truth {
+            pos_ned_m: Vector3::new(0.0, 0.0, -(k as f64) * 1e-3),
+            vel_ned_mps: Vector3::new(0.0, 0.0, -1.0),
+            ..at_rest(k * DT_US)
+        };
+        let cfg = SensorConfig::default().noiseless();
+        let mut a = Sensors::new(cfg);
+        let mut b = Sensors::new(cfg);
+        b.set_failure(SensorUnit::Baro, FailureType::Delayed, 0);
+        run(&mut a, 3000, climb, |_| {});
+        run(&mut b, 3000, climb, |_| {});
+        let dh = a.outputs().baro.pressure_alt_m - b.outputs().baro.pressure_alt_m;
+        assert!((dh - 0.5).abs() < 0.01, "{dh}");
+    }
+
+    #[test]
+    fn a_failure_leaves_the_other_sensors_samples_unchanged() {
+        let mut a = Sensors::new(SensorConfig::default());
+        let mut b = Sensors::new(SensorConfig::default());
+        b.set_failure(SensorUnit::Mag, FailureType::Garbage, 0);
+        b.set_failure(SensorUnit::Gps, FailureType::Off, 0);
+        run(&mut a, 3000, |k| hover(k * DT_US), |_| {});
+        run(&mut b, 3000, |k| hover(k * DT_US), |_| {});
+        assert_eq!(a.outputs().imu, b.outputs().imu);
+        assert_eq!(a.outputs().baro, b.outputs().baro);
+        assert_ne!(a.outputs().mag, b.outputs().mag);
+    }
+}

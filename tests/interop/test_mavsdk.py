@@ -60,9 +60,11 @@ def test_failure_motor_off_ok_and_unsupported(step):
     # On the ground: MOTOR OFF / OK for rotor 1 are ACCEPTED (Success, no exception).
     loop.run(drone.failure.inject(drone.FailureUnit.SYSTEM_MOTOR, drone.FailureType.OFF, 1), 15, "inject motor 1 OFF")
     loop.run(drone.failure.inject(drone.FailureUnit.SYSTEM_MOTOR, drone.FailureType.OK, 1), 15, "inject motor 1 OK")
-    # Units the vehicle does not simulate are UNSUPPORTED, as PX4 answers.
+    # Combinations the vehicle does not simulate are UNSUPPORTED, as PX4 answers (GPS OFF is simulated:
+    # test_sensor_failure.py).
     with pytest.raises(drone.errors()) as err:
-        loop.run(drone.failure.inject(drone.FailureUnit.SENSOR_GPS, drone.FailureType.OFF, 0), 15, "inject GPS OFF")
+        loop.run(drone.failure.inject(drone.FailureUnit.SENSOR_GPS, drone.FailureType.GARBAGE, 0), 15,
+                 "inject GPS GARBAGE")
     assert drone.error_result(err.value) == "UNSUPPORTED"
 
 

@@ -277,6 +277,9 @@ impl Autopilot {
         instance: i32,
         params: &ParamTable,
     ) -> CommandOutcome {
+        if let Some(sensor) = crate::sensors::failure::SensorUnit::from_number(unit) {
+            return self.inject_sensor_failure(sensor, failure_type, instance, params);
+        }
         if unit != FAILURE_UNIT_MOTOR
             || !(failure_type == FAILURE_TYPE_OK || failure_type == FAILURE_TYPE_OFF)
         {

@@ -30,6 +30,7 @@ use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod nav;
 #[cfg(test)]
 mod tests;
 
@@ -65,6 +66,8 @@ pub struct VehicleView {
     pub hover_thrust_n: f64,
     /// Collective thrust U1 commanded at the last step (N; the land detector's "low thrust").
     pub thrust_n: f64,
+    /// What the navigation estimator says (default: no estimator, every check passes).
+    pub nav: super::nav_failsafe::NavView,
 }
 
 /// How to drive the rotors this tick (mirrors `sim::Drive`).
@@ -106,6 +109,10 @@ pub struct Autopilot {
     offboard: OffboardStream,
     mission: MissionExecutor,
     motor_failed: [bool; 4],
+    /// Sensor failures injected by MAV_CMD_INJECT_FAILURE (the sensor model applies them).
+    sensor_failures: crate::sensors::failure::SensorFailures,
+    /// The navigation failsafe's state ([`super::nav_failsafe`]).
+    nav_failsafe: super::nav_failsafe::NavFailsafeState,
     crashed: bool,
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
@@ -131,6 +138,8 @@ impl Autopilot {
             offboard: OffboardStream::new(),
             mission: MissionExecutor::new(ExecConfig::default(), home),
             motor_failed: [false; 4],
+            sensor_failures: crate::sensors::failure::SensorFailures::NONE,
+            nav_failsafe: super::nav_failsafe::NavFailsafeState::default(),
             crashed: false,
             view: VehicleView::default(),
             events: EventQueue::new(),
@@ -322,6 +331,7 @@ impl Autopilot {
                 self.disarm("Disarmed after crash");
             }
         }
+        self.step_nav_failsafe(view, params);
         if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }

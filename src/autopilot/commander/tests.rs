@@ -382,15 +382,35 @@ fn failure_injection_is_gated_and_limited_to_motors() {
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OK, 0)), CommandResult::Accepted);
     assert_eq!(s.ap.motor_failed(), [false; 4]);
     assert_eq!(s.cmd(inj(2, 1)), CommandResult::Unsupported, "STUCK");
+    // Sensors: accepted where the sensor model simulates the type (docs/nav.md).
+    let sensor = |unit, failure_type, instance| VehicleCommand::InjectFailure {
+        unit,
+        failure_type,
+        instance,
+    };
+    assert_eq!(s.cmd(sensor(4, 1, 0)), CommandResult::Accepted, "GPS OFF");
+    assert!(s.events().contains(&AutopilotEvent::SensorFailure {
+        unit: crate::sensors::failure::SensorUnit::Gps,
+        failure: crate::sensors::failure::FailureType::Off,
+    }));
     assert_eq!(
-        s.cmd(VehicleCommand::InjectFailure {
-            unit: 4,
-            failure_type: 1,
-            instance: 0
-        }),
+        s.cmd(sensor(4, 3, 0)),
         CommandResult::Unsupported,
-        "GPS"
+        "GPS GARBAGE"
     );
+    assert_eq!(
+        s.cmd(sensor(0, 6, 1)),
+        CommandResult::Unsupported,
+        "gyro DELAYED"
+    );
+    assert_eq!(
+        s.cmd(sensor(3, 2, 2)),
+        CommandResult::Denied,
+        "baro instance 2"
+    );
+    assert_eq!(s.cmd(sensor(3, 9, 0)), CommandResult::Unsupported, "type 9");
+    assert_eq!(s.cmd(sensor(4, 0, 0)), CommandResult::Accepted, "GPS OK");
+    assert!(!s.ap.sensor_failures().any());
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 5)), CommandResult::Denied);
     // Disabled: no new failure, but one injected before can still be cleared.
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 3)), CommandResult::Accepted);

@@ -1,0 +1,144 @@
+"""Sensor failures through MAVSDK's Failure plugin, both Python APIs (mavsdk_apis.py), checked from the
+other link (pymavlink on the GCS port), as PX4's failsafe suite and MAVSDK's failure_injection example do it.
+
+Each API flies one vehicle through the tests below, in file order: connect with SYS_FAILURE_EN = 1, take
+off, GPS OFF mid-flight (accepted; GPS_RAW_INT fix 0, SYS_STATUS GPS health bit cleared, the estimator
+loses the position after EKF2_NOAID_TOUT and the vehicle falls back to AUTO.LAND with a "Failsafe
+activated" STATUSTEXT, as PX4 does), GPS OK (fix and health back, the position valid again, back to
+Hold), the combinations refused as UNSUPPORTED, baro off (height falls back to GNSS, no mode change),
+land and disarm. A failing step makes the later steps of that API fail at once; read the first failure.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import MavClient, first_match, wall_s
+from mavsdk_apis import KINDS, chain_step, flight_session
+
+TAKEOFF_ALT_M = 10.0
+PLUGINS = ("telemetry", "action", "failure", "param")
+# SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR) and ESTIMATOR_STATUS flags.
+SENSOR_GPS = 32
+SENSOR_BARO = 8
+EST_POS_HORIZ_ABS = 16
+EST_CONST_POS_MODE = 128
+# HEARTBEAT custom_mode: PX4 main mode << 16 | sub mode << 24.
+AUTO_LAND = (4 << 16) | (6 << 24)
+AUTO_LOITER = (4 << 16) | (3 << 24)
+
+
+@pytest.fixture(scope="module", params=KINDS)
+def flight(request, tmp_path_factory):
+    """One vehicle, one event loop, one MAVSDK connection per API, and pymavlink on the GCS link."""
+    with flight_session(request.param, tmp_path_factory, "sensor-failure", PLUGINS) as state:
+        drone = state["drone"] = state["api"]
+        drone.use_types("telemetry", "FlightMode")
+        drone.use_types("failure", "FailureUnit", "FailureType")
+        gcs = state["gcs"] = MavClient(state["sitl"].gcs_port)
+        try:
+            yield state
+        finally:
+            gcs.close()
+
+
+@pytest.fixture
+def step(flight, request):
+    yield from chain_step(flight, request)
+
+
+def inject(drone, loop, unit, ftype, what):
+    loop.run(drone.failure.inject(getattr(drone.FailureUnit, unit), getattr(drone.FailureType, ftype), 0), 15,
+             what)
+
+
+def test_connect_and_enable_failure_injection(step):
+    drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    loop.run(drone.connect(), 20, "connect")
+    gcs.wait_heartbeat(10)
+    loop.run(drone.param.set_param_int("SYS_FAILURE_EN", 1), 10, "SYS_FAILURE_EN = 1")
+    assert loop.run(drone.param.get_param_int("SYS_FAILURE_EN"), 10, "read SYS_FAILURE_EN") == 1
+    loop.run(first_match(drone.stream("health_all_ok"), lambda ok: ok, "health_all_ok"), 20, "health_all_ok True")
+    st = gcs.recv("SYS_STATUS", 5)
+    assert st.onboard_control_sensors_health & SENSOR_GPS, "GPS healthy before the failure"
+    gps = gcs.recv("GPS_RAW_INT", 5)
+    assert gps.fix_type == 3 and gps.satellites_visible == 10
+
+
+def test_takeoff(step):
+    drone, loop = step["drone"], step["loop"]
+    loop.run(drone.action.set_takeoff_altitude(TAKEOFF_ALT_M), 10, "set_takeoff_altitude")
+    loop.run(drone.action.arm(), 10, "arm")
+    loop.run(drone.action.takeoff(), 10, "takeoff")
+    loop.run(first_match(drone.stream("position"), lambda p: abs(p.relative_altitude_m - TAKEOFF_ALT_M) < 0.5,
+                         "at takeoff altitude"), wall_s(40, 30), f"relative altitude {TAKEOFF_ALT_M} +- 0.5 m")
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), wall_s(20),
+             "flight mode HOLD after takeoff")
+
+
+def test_gps_off_mid_flight_falls_back_to_land(step):
+    drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    inject(drone, loop, "SENSOR_GPS", "OFF", "inject GPS OFF (must be accepted)")
+    gcs.recv("GPS_RAW_INT", wall_s(5), lambda m: m.fix_type == 0 and m.satellites_visible == 0,
+             "GPS_RAW_INT without a fix")
+    gcs.recv("SYS_STATUS", wall_s(10), lambda m: not m.onboard_control_sensors_health & SENSOR_GPS,
+             "SYS_STATUS with the GPS health bit cleared")
+    assert gcs.recv("SYS_STATUS", 5).onboard_control_sensors_present & SENSOR_GPS, "the GPS is still present"
+    # Dead reckoning for EKF2_NOAID_TOUT (5 s), then the position is invalid and the mode falls back.
+    gcs.recv("ESTIMATOR_STATUS", wall_s(20), lambda m: not m.flags & EST_POS_HORIZ_ABS and m.flags & EST_CONST_POS_MODE,
+             "ESTIMATOR_STATUS without a horizontal position")
+    gcs.recv("HEARTBEAT", wall_s(10), lambda m: m.custom_mode == AUTO_LAND, "HEARTBEAT in AUTO.LAND")
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.LAND, "LAND"), wall_s(10),
+             "MAVSDK flight mode LAND")
+    texts = " | ".join(gcs.statustexts)
+    assert "Failure injected: gps" in texts, texts
+    assert "GPS lost" in texts, texts
+    assert "Failsafe activated" in texts, texts
+    # Descending.
+    pos = loop.run(first_match(drone.stream("position_velocity_ned"), lambda pv: pv.velocity.down_m_s > 0.3,
+                               "descending"), wall_s(10), "descending in the fallback")
+    assert pos.position.down_m < -1.0, "still in the air"
+
+
+def test_gps_ok_restores(step):
+    drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    inject(drone, loop, "SENSOR_GPS", "OK", "inject GPS OK")
+    gcs.recv("GPS_RAW_INT", wall_s(5), lambda m: m.fix_type == 3, "GPS_RAW_INT with a 3D fix again")
+    gcs.recv("SYS_STATUS", wall_s(10), lambda m: m.onboard_control_sensors_health & SENSOR_GPS,
+             "SYS_STATUS GPS health bit set again")
+    gcs.recv("ESTIMATOR_STATUS", wall_s(10), lambda m: m.flags & EST_POS_HORIZ_ABS, "ESTIMATOR_STATUS position valid")
+    # Back to the mode the fallback replaced (PX4's mode fallback clears with its condition).
+    gcs.recv("HEARTBEAT", wall_s(10), lambda m: m.custom_mode == AUTO_LOITER, "HEARTBEAT back in AUTO.LOITER")
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), wall_s(10),
+             "MAVSDK flight mode HOLD")
+    loop.run(first_match(drone.stream("in_air"), lambda a: True, "in_air"), 5, "in_air")
+    texts = " | ".join(gcs.statustexts)
+    assert "GPS regained" in texts and "failsafe cleared" in texts, texts
+
+
+def test_unsupported_combinations(step):
+    drone, loop = step["drone"], step["loop"]
+    for unit, ftype in [("SENSOR_GPS", "GARBAGE"), ("SENSOR_MAG", "DELAYED"), ("SENSOR_OPTICAL_FLOW", "OFF")]:
+        with pytest.raises(drone.errors()) as err:
+            inject(drone, loop, unit, ftype, f"inject {unit} {ftype}")
+        assert drone.error_result(err.value) == "UNSUPPORTED", (unit, ftype)
+
+
+def test_baro_off_falls_back_to_gnss_height_and_keeps_the_mode(step):
+    drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    loop.run(drone.param.set_param_int("EKF2_HGT_REF", 0), 10, "EKF2_HGT_REF = 0 (barometer)")
+    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: barometer" in m.text, "height source barometer")
+    inject(drone, loop, "SENSOR_BARO", "OFF", "inject BARO OFF")
+    gcs.recv("SYS_STATUS", wall_s(10), lambda m: not m.onboard_control_sensors_health & SENSOR_BARO,
+             "SYS_STATUS baro health bit cleared")
+    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: GNSS" in m.text, "fallback to the GNSS height")
+    hb = gcs.recv("HEARTBEAT", 5)
+    assert hb.custom_mode == AUTO_LOITER, "a baro loss changes no mode"
+    inject(drone, loop, "SENSOR_BARO", "OK", "inject BARO OK")
+    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: barometer" in m.text, "back to the barometer")
+
+
+def test_land_and_disarm(step):
+    drone, loop = step["drone"], step["loop"]
+    loop.run(drone.action.land(), 10, "land")
+    loop.run(first_match(drone.stream("armed"), lambda a: not a, "disarmed"), wall_s(60, 30), "disarmed after landing")

@@ -1,0 +1,108 @@
+//! The live vehicle with its navigation layer, driven headless tick by tick: a hover flown on the
+//! estimate (SIM_NAV_SRC = 1) beside the same hover on the truth, and a GPS loss in flight that
+//! ends, as in PX4, in the position failsafe's landing and an auto-disarm.
+
+use chadc_sitl::autopilot::{FlightMode, Param, VehicleCommand};
+use chadc_sitl::link::VehicleApi;
+use chadc_sitl::runner::VehicleConfig;
+use chadc_sitl::runner::vehicle::Vehicle;
+
+/// A vehicle armed and climbing to `alt_m` with `SIM_NAV_SRC` = `nav_src`.
+fn flying(nav_src: f64, alt_m: f64) -> Vehicle {
+    let config = VehicleConfig::default();
+    let mut v = Vehicle::new(None, &config).expect("vehicle");
+    assert!(v.set_param(Param::SimNavSrc, nav_src).is_ok());
+    assert!(v.set_param(Param::MisTakeoffAlt, alt_m).is_ok());
+    // Let the estimator align and converge on the ground first (PX4 waits for it too).
+    for _ in 0..5_000 {
+        v.tick();
+    }
+    v.command(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    v.command(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    v
+}
+
+/// Largest horizontal and vertical distance of the true position from where it holds, over
+/// `seconds` of Hold after `settle_s`.
+fn hover_error(nav_src: f64) -> (f64, f64) {
+    let mut v = flying(nav_src, 10.0);
+    for _ in 0..25_000 {
+        v.tick();
+    }
+    assert_eq!(v.autopilot().mode(), FlightMode::Hold, "takeoff done");
+    let target = v.autopilot().position_target().expect("a hold target");
+    let (mut h, mut z) = (0.0f64, 0.0f64);
+    for _ in 0..30_000 {
+        v.tick();
+        let p = v.sim().state().pos_m;
+        h = h.max((p - target).xy().norm());
+        z = z.max((p.z - target.z).abs());
+    }
+    (h, z)
+}
+
+#[test]
+fn a_hover_on_the_estimate_stays_close_to_the_hover_on_the_truth() {
+    let (h_truth, z_truth) = hover_error(0.0);
+    let (h_est, z_est) = hover_error(1.0);
+    println!(
+        "hover 30 s at 10 m, max true distance from the hold point: truth nav {h_truth:.3} m horizontal, {z_truth:.3} m vertical; estimated nav {h_est:.3} m horizontal, {z_est:.3} m vertical"
+    );
+    assert!(
+        h_truth < 0.05 && z_truth < 0.05,
+        "truth: {h_truth}, {z_truth}"
+    );
+    assert!(h_est < 1.0 && z_est < 1.0, "estimate: {h_est}, {z_est}");
+}
+
+#[test]
+fn gps_lost_in_flight_lands_and_disarms_and_reports_it() {
+    let mut v = flying(0.0, 10.0);
+    for _ in 0..25_000 {
+        v.tick();
+    }
+    let _ = v.take_events();
+    assert_eq!(v.autopilot().mode(), FlightMode::Hold);
+    let r = v.command(VehicleCommand::InjectFailure {
+        unit: 4,
+        failure_type: 1,
+        instance: 0,
+    });
+    assert!(r.reason.is_none(), "accepted: {:?}", r.reason);
+    assert_eq!(v.status().sensors.gps.satellites, 0);
+    let mut landed_at = None;
+    let mut texts = Vec::new();
+    for k in 0..120_000 {
+        v.tick();
+        for e in v.take_events().iter() {
+            if let chadc_sitl::autopilot::AutopilotEvent::Text { text, .. } = e {
+                texts.push(*text);
+            }
+        }
+        if landed_at.is_none() && v.autopilot().mode() == FlightMode::Land {
+            landed_at = Some(k);
+            assert!(v.status().sensor_unhealthy[4], "GPS health bit cleared");
+            assert!(!v.status().nav.flags.pos_horiz, "position invalid");
+        }
+        if !v.autopilot().armed() {
+            break;
+        }
+    }
+    let at = landed_at.expect("a fallback to Land");
+    assert!(
+        (5_000..8_000).contains(&at),
+        "falls back after EKF2_NOAID_TOUT + COM_POS_FS_DELAY: {at} ms"
+    );
+    assert!(!v.autopilot().armed(), "landed and disarmed");
+    assert!(
+        texts.iter().any(|t| t.starts_with("Failsafe activated")),
+        "{texts:?}"
+    );
+    assert!(texts.contains(&"GPS lost: dead reckoning"), "{texts:?}");
+}
