@@ -19,6 +19,7 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::LandedState;
+use crate::autopilot::geofence::FenceStatus;
 use crate::frames::{self, Geodetic};
 use crate::sensors::{GpsFix, SensorOutputs};
 
@@ -34,6 +35,7 @@ pub mod id {
     pub const VFR_HUD: u32 = 74;
     pub const ALTITUDE: u32 = 141;
     pub const BATTERY_STATUS: u32 = 147;
+    pub const FENCE_STATUS: u32 = 162;
     pub const AUTOPILOT_VERSION: u32 = 148;
     pub const WIND_COV: u32 = 231;
     pub const HOME_POSITION: u32 = 242;
@@ -49,6 +51,7 @@ pub mod id {
     pub const HIGHRES_IMU: u32 = 105;
     pub const HIL_STATE_QUATERNION: u32 = 115;
     pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const RC_CHANNELS: u32 = 65;
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
     pub const PROTOCOL_VERSION: u32 = 300;
@@ -72,11 +75,11 @@ pub fn on_request_only(msg_id: u32) -> bool {
 /// vehicle takes:
 /// MISSION_FLOAT (legacy MISSION_ITEM) 1, PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
 /// PARAM_ENCODE_BYTEWISE 16, FTP 32 (`link::ftp`), SET_POSITION_TARGET_LOCAL_NED 128,
-/// SET_POSITION_TARGET_GLOBAL_INT 256, MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY
-/// 32768 (the mission protocol stores and returns fence and rally lists, so QGC's initial
-/// connect transfers them). Not SET_ATTITUDE_TARGET 64 (not implemented) nor
+/// SET_POSITION_TARGET_GLOBAL_INT 256, SET_ATTITUDE_TARGET 64 (offboard attitude and body
+/// rates), MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY 32768 (the mission protocol
+/// stores and returns fence and rally lists, so QGC's initial connect transfers them). Not
 /// SET_ACTUATOR_TARGET or FLIGHT_TERMINATION.
-pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 128 | 256 | 8192 | 16384 | 32768;
+pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 128 | 256 | 8192 | 16384 | 32768;
 /// flight_sw_version: v1.15.0 "official" (QGC warns below 1.4.1).
 pub const FLIGHT_SW_VERSION: u32 = 0x010F_00FF;
 
@@ -128,6 +131,16 @@ pub struct VehicleStatus {
     pub battery_remaining: f64,
     /// Consumed charge (mAh).
     pub battery_used_mah: f64,
+    /// Cells in series (BAT1_N_CELLS, at most 14 reported).
+    pub battery_cells: u8,
+    /// MAV_BATTERY_CHARGE_STATE (1 OK, 2 low, 3 critical, 4 emergency).
+    pub battery_charge_state: u8,
+    /// Time until empty at the present draw (s; 0 unknown).
+    pub battery_time_remaining_s: i32,
+    /// The geofence's report (FENCE_STATUS).
+    pub fence: FenceStatus,
+    /// A failsafe action is in force (HEARTBEAT system_status CRITICAL).
+    pub failsafe: bool,
     /// True wind, mean + turbulence (m/s, NED).
     pub wind_ned_mps: Vector3<f64>,
     /// Mean (gust) wind (m/s, NED).
@@ -160,6 +173,32 @@ pub struct VehicleStatus {
     /// Sensors whose SYS_STATUS health bit is cleared, in FAILURE_UNIT order (gyro, accel, mag,
     /// baro, GPS): a failure the sensor itself notices, or no sample within its timeout.
     pub sensor_unhealthy: [bool; 5],
+    /// Manual control as RC (RC_CHANNELS).
+    pub rc: RcStatus,
+}
+
+/// Manual control (MANUAL_CONTROL taken as RC) for RC_CHANNELS.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcStatus {
+    /// Present (a MANUAL_CONTROL within COM_RC_LOSS_T).
+    pub present: bool,
+    /// The last sticks: pitch, roll, yaw (-1..1), throttle (0..1); `None` before the first.
+    pub sticks: Option<RcSticks>,
+}
+
+/// The sticks as RC_CHANNELS reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcSticks {
+    /// Roll (-1..1, right +).
+    pub roll: f64,
+    /// Pitch (-1..1, forward +).
+    pub pitch: f64,
+    /// Throttle (0..1).
+    pub throttle: f64,
+    /// Yaw (-1..1, clockwise +).
+    pub yaw: f64,
+    /// MANUAL_CONTROL buttons.
+    pub buttons: u16,
 }
 
 /// The controller's setpoint, in MAVLink frames: the reference it tracks (position, velocity,
@@ -207,6 +246,11 @@ impl Default for VehicleStatus {
             battery_a: 0.0,
             battery_remaining: 1.0,
             battery_used_mah: 0.0,
+            battery_cells: 4,
+            battery_charge_state: 1,
+            battery_time_remaining_s: 0,
+            fence: FenceStatus::default(),
+            failsafe: false,
             wind_ned_mps: Vector3::zeros(),
             wind_mean_ned_mps: Vector3::zeros(),
             d_true: [0.0; 9],
@@ -222,6 +266,7 @@ impl Default for VehicleStatus {
             nav: crate::nav::NavEstimate::default(),
             nav_known: false,
             sensor_unhealthy: [false; 5],
+            rc: RcStatus::default(),
         }
     }
 }
@@ -299,6 +344,8 @@ impl Scheduler {
             (id::VFR_HUD, 4.0, 10.0),
             (id::ALTITUDE, 1.0, 10.0),
             (id::BATTERY_STATUS, 0.5, 0.5),
+            // Sent only while a fence is in force (PX4 streams it at 1 Hz on both profiles).
+            (id::FENCE_STATUS, 1.0, 1.0),
             (id::WIND_COV, 5.0, 5.0),
             (id::DEBUG_VECT, 10.0, 10.0),
             (id::NAMED_VALUE_FLOAT, 10.0, 10.0),
@@ -316,6 +363,8 @@ impl Scheduler {
             (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
             (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
+            // PX4's Normal and Onboard tables: 5 Hz.
+            (id::RC_CHANNELS, 5.0, 5.0),
         ];
         let streams = table
             .iter()
@@ -406,6 +455,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::VFR_HUD => each(&vfr_hud(st)),
         id::ALTITUDE => each(&altitude(st)),
         id::BATTERY_STATUS => each(&battery_status(st)),
+        id::FENCE_STATUS if st.fence.enabled => each(&fence_status(st)),
         id::WIND_COV => each(&wind_cov(st)),
         id::AUTOPILOT_VERSION => each(&autopilot_version(st)),
         id::HIGHRES_IMU => each(&highres_imu(st)),
@@ -414,6 +464,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::HIL_STATE_QUATERNION => each(&hil_state_quaternion(st)),
         id::ODOMETRY => each(&odometry(st)),
         id::ATTITUDE_TARGET => each(&attitude_target(st)),
+        id::RC_CHANNELS => each(&rc_channels(st)),
         id::POSITION_TARGET_LOCAL_NED => each(&position_target_local_ned(st)),
         id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
@@ -515,7 +566,7 @@ pub fn base_mode(custom_mode: u32, armed: bool) -> MavModeFlag {
 /// HEARTBEAT with base_mode set explicitly (never from the crate's DEFAULT, which says armed).
 pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     let base = base_mode(st.custom_mode, st.armed);
-    let status = if st.crashed {
+    let status = if st.crashed || (st.armed && st.failsafe) {
         MavState::MAV_STATE_CRITICAL
     } else if st.armed {
         MavState::MAV_STATE_ACTIVE
@@ -928,6 +979,56 @@ fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -
     [q.w, q.i, q.j, q.k]
 }
 
+/// RC_CHANNELS (65) from manual control: channels 1-4 are roll, pitch, throttle, yaw (PX4's
+/// default RC_MAP_ROLL/PITCH/THROTTLE/YAW = 1/2/3/4) in microseconds, 1000..2000 with 1500 at
+/// centre (throttle 1000 at 0, 2000 at full); channels 5-16 carry the 12 low buttons as 1000
+/// (released) / 2000 (pressed). Before the first MANUAL_CONTROL, `chancount` 0; `rssi` 255
+/// (unknown) while present, 0 once lost; unused channels UINT16_MAX.
+fn rc_channels(st: &VehicleStatus) -> MavMessage {
+    let mut ch = [u16::MAX; 18];
+    let (count, rssi) = match st.rc.sticks {
+        None => (0, 0),
+        Some(s) => {
+            let pwm = |v: f64| (1500.0 + 500.0 * v.clamp(-1.0, 1.0)).round() as u16;
+            ch[0] = pwm(s.roll);
+            ch[1] = pwm(s.pitch);
+            ch[2] = (1000.0 + 1000.0 * s.throttle.clamp(0.0, 1.0)).round() as u16;
+            ch[3] = pwm(s.yaw);
+            for (i, c) in ch[4..16].iter_mut().enumerate() {
+                *c = if s.buttons & (1 << i) != 0 {
+                    2000
+                } else {
+                    1000
+                };
+            }
+            (16, if st.rc.present { 255 } else { 0 })
+        }
+    };
+    MavMessage::RC_CHANNELS(RC_CHANNELS_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        chan1_raw: ch[0],
+        chan2_raw: ch[1],
+        chan3_raw: ch[2],
+        chan4_raw: ch[3],
+        chan5_raw: ch[4],
+        chan6_raw: ch[5],
+        chan7_raw: ch[6],
+        chan8_raw: ch[7],
+        chan9_raw: ch[8],
+        chan10_raw: ch[9],
+        chan11_raw: ch[10],
+        chan12_raw: ch[11],
+        chan13_raw: ch[12],
+        chan14_raw: ch[13],
+        chan15_raw: ch[14],
+        chan16_raw: ch[15],
+        chan17_raw: ch[16],
+        chan18_raw: ch[17],
+        chancount: count,
+        rssi,
+    })
+}
+
 /// ATTITUDE_TARGET (83). Flying an attitude-level setpoint (offboard attitude), that setpoint:
 /// its attitude and body rates, an ignore bit for each field it leaves free. Flying a position
 /// reference, CHADC commands thrust and moments directly, with no attitude loop, so the attitude
@@ -1091,10 +1192,24 @@ fn estimator_status(st: &VehicleStatus) -> MavMessage {
 }
 
 fn battery_status(st: &VehicleStatus) -> MavMessage {
-    // A 4S pack: four equal cells, the rest unused (65535).
-    let cell_mv = (st.battery_v * 1000.0 / 4.0).round().clamp(0.0, 65534.0) as u16;
+    // BAT1_N_CELLS equal cells (the first ten in `voltages`, the rest in `voltages_ext`), the
+    // others unused (65535 / 0).
+    let cells = usize::from(st.battery_cells.clamp(1, 14));
+    let cell_mv = (st.battery_v * 1000.0 / cells as f64)
+        .round()
+        .clamp(0.0, 65534.0) as u16;
     let mut voltages = [u16::MAX; 10];
-    voltages[..4].fill(cell_mv);
+    voltages[..cells.min(10)].fill(cell_mv);
+    let mut voltages_ext = [0u16; 4];
+    if cells > 10 {
+        voltages_ext[..cells - 10].fill(cell_mv);
+    }
+    let charge_state = match st.battery_charge_state {
+        2 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+        3 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+        4 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+        _ => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+    };
     MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
         current_consumed: st.battery_used_mah.round() as i32,
         energy_consumed: -1,
@@ -1105,11 +1220,34 @@ fn battery_status(st: &VehicleStatus) -> MavMessage {
         battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
         mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
         battery_remaining: (st.battery_remaining * 100.0).round().clamp(0.0, 100.0) as i8,
-        time_remaining: 0,
-        charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
-        voltages_ext: [0; 4],
+        time_remaining: st.battery_time_remaining_s.max(0),
+        charge_state,
+        voltages_ext,
         mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
         fault_bitmask: MavBatteryFault::empty(),
+    })
+}
+
+/// FENCE_STATUS: breached now, breaches since boot, the last one's type and time; the
+/// mitigation is the failsafe in force (MAV_FENCE_MITIGATE 2 VEL_LIMIT is not flown here: 1
+/// NONE or 0 UNKNOWN).
+fn fence_status(st: &VehicleStatus) -> MavMessage {
+    let f = &st.fence;
+    MavMessage::FENCE_STATUS(FENCE_STATUS_DATA {
+        breach_time: f.breach_time_ms,
+        breach_count: f.breach_count,
+        breach_status: u8::from(f.breached),
+        breach_type: match f.breach_type {
+            1 => FenceBreach::FENCE_BREACH_MINALT,
+            2 => FenceBreach::FENCE_BREACH_MAXALT,
+            3 => FenceBreach::FENCE_BREACH_BOUNDARY,
+            _ => FenceBreach::FENCE_BREACH_NONE,
+        },
+        breach_mitigation: if f.failsafe_engaged {
+            FenceMitigate::FENCE_MITIGATE_UNKNOWN
+        } else {
+            FenceMitigate::FENCE_MITIGATE_NONE
+        },
     })
 }
 
@@ -1255,7 +1393,7 @@ mod tests {
         ] {
             assert!(c.contains(bit), "{bit:?}");
         }
-        assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
+        assert!(c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
         assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION));
     }
 

@@ -11,7 +11,7 @@ use crate::autopilot::command::{
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mode::FlightMode;
-use crate::autopilot::mode_state::{Entry, ModeState};
+use crate::autopilot::mode_state::{Entry, ModeState, StickMode};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::frames::{self, Geodetic};
 
@@ -24,7 +24,24 @@ impl Autopilot {
         params: &ParamTable,
     ) -> CommandOutcome {
         self.view = *view;
+        if matches!(
+            cmd,
+            VehicleCommand::Land { .. }
+                | VehicleCommand::Takeoff { .. }
+                | VehicleCommand::ReturnToLaunch
+                | VehicleCommand::SetMode { .. }
+                | VehicleCommand::SetFlightMode(_)
+                | VehicleCommand::Reposition { .. }
+                | VehicleCommand::MissionStart { .. }
+        ) {
+            // A mode the user asks for (accepted or not, PX4 treats the request as a takeover).
+            self.user_took_over();
+        }
         match cmd {
+            VehicleCommand::GcsHeartbeat => {
+                self.gcs_heartbeat();
+                CommandOutcome::ACCEPTED
+            }
             VehicleCommand::ArmDisarm { arm, force } => self.arm_disarm(arm, force),
             VehicleCommand::Takeoff { alt_m, yaw_ned_rad } => {
                 self.takeoff(alt_m, yaw_ned_rad, params)
@@ -46,7 +63,7 @@ impl Autopilot {
                 speed_mps,
                 yaw_ned_rad,
                 target,
-            } => self.reposition(speed_mps, yaw_ned_rad, target),
+            } => self.reposition(speed_mps, yaw_ned_rad, target, params),
             VehicleCommand::ChangeSpeed { kind, speed_mps } => {
                 self.change_speed(kind, speed_mps, params)
             }
@@ -72,6 +89,8 @@ impl Autopilot {
                     }
                 }
             }
+            VehicleCommand::ManualControl(sticks) => self.manual_input(sticks, params),
+            VehicleCommand::OffboardAttitude(sp) => self.offboard_attitude(sp),
             VehicleCommand::MissionStart { first_item } => {
                 if let Some(first) = first_item
                     && !self.mission.start_at(first, &self.mission_snapshot())
@@ -146,6 +165,9 @@ impl Autopilot {
     /// A mode asked for by SET_MODE / DO_SET_MODE, RTL or MISSION_START: checked, then entered
     /// (a repeated request changes nothing, except Return, which restarts its climb).
     pub(super) fn request_mode(&mut self, mode: FlightMode, params: &ParamTable) -> CommandOutcome {
+        if let Some(refusal) = self.manual_mode_refusal(mode, params) {
+            return refusal;
+        }
         let state = match mode {
             FlightMode::Offboard => {
                 if !self
@@ -185,6 +207,10 @@ impl Autopilot {
                 ModeState::takeoff(height_m)
             }
             FlightMode::Position => ModeState::Position,
+            FlightMode::Altitude => ModeState::Stick(StickMode::Altitude),
+            FlightMode::Stabilized => ModeState::Stick(StickMode::Stabilized),
+            FlightMode::Manual => ModeState::Stick(StickMode::Manual),
+            FlightMode::Acro => ModeState::Stick(StickMode::Acro),
             FlightMode::Hold => ModeState::Hold,
             FlightMode::Land => ModeState::Land,
         };
@@ -192,6 +218,8 @@ impl Autopilot {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
             return CommandOutcome::ACCEPTED;
         }
+        // The pilot's choice during an RC-loss failsafe's delay takes over.
+        self.rc_failsafe.user_takeover();
         self.change_mode(state, Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
@@ -201,6 +229,7 @@ impl Autopilot {
         speed_mps: Option<f64>,
         yaw_ned_rad: Option<f64>,
         target: GlobalTarget,
+        params: &ParamTable,
     ) -> CommandOutcome {
         if !self.airborne() {
             return CommandOutcome::rejected("Reposition rejected: not flying");
@@ -228,6 +257,10 @@ impl Autopilot {
         }
         if goal_nwu.z < 0.0 {
             return CommandOutcome::denied("Reposition denied: altitude below home (the ground)");
+        }
+        if !self.fence_allows(goal_nwu, params) {
+            // PX4's navigator ignores it with this text; refused here so the client knows.
+            return CommandOutcome::denied("Reposition is outside geofence");
         }
         if let Some(s) = speed_mps
             && s > 0.0
