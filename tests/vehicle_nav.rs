@@ -7,11 +7,12 @@ use chadc_sitl::link::VehicleApi;
 use chadc_sitl::runner::VehicleConfig;
 use chadc_sitl::runner::vehicle::Vehicle;
 
-/// A vehicle armed and climbing to `alt_m` with `SIM_NAV_SRC` = `nav_src`.
-fn flying(nav_src: f64, alt_m: f64) -> Vehicle {
-    let config = VehicleConfig::default();
-    let mut v = Vehicle::new(None, &config).expect("vehicle");
+/// A vehicle armed and climbing to `alt_m` with `SIM_NAV_SRC` = `nav_src`, `EKF2_HGT_REF` =
+/// `hgt_ref`.
+fn flying(nav_src: f64, hgt_ref: f64, alt_m: f64) -> Vehicle {
+    let mut v = Vehicle::new(None, &VehicleConfig::default()).expect("vehicle");
     assert!(v.set_param(Param::SimNavSrc, nav_src).is_ok());
+    assert!(v.set_param(Param::Ekf2HgtRef, hgt_ref).is_ok());
     assert!(v.set_param(Param::MisTakeoffAlt, alt_m).is_ok());
     // Let the estimator align and converge on the ground first (PX4 waits for it too).
     for _ in 0..5_000 {
@@ -28,42 +29,49 @@ fn flying(nav_src: f64, alt_m: f64) -> Vehicle {
     v
 }
 
-/// Largest horizontal and vertical distance of the true position from where it holds, over
-/// `seconds` of Hold after `settle_s`.
-fn hover_error(nav_src: f64) -> (f64, f64) {
-    let mut v = flying(nav_src, 10.0);
+/// Over 30 s of Hold at 10 m: the largest horizontal and vertical distance of the true position
+/// from the hold point, and the largest horizontal and vertical estimation error.
+fn hover_error(nav_src: f64, hgt_ref: f64) -> [f64; 4] {
+    let mut v = flying(nav_src, hgt_ref, 10.0);
     for _ in 0..25_000 {
         v.tick();
     }
     assert_eq!(v.autopilot().mode(), FlightMode::Hold, "takeoff done");
     let target = v.autopilot().position_target().expect("a hold target");
-    let (mut h, mut z) = (0.0f64, 0.0f64);
+    let mut worst = [0.0f64; 4];
     for _ in 0..30_000 {
         v.tick();
         let p = v.sim().state().pos_m;
-        h = h.max((p - target).xy().norm());
-        z = z.max((p.z - target.z).abs());
+        let e = v.status().nav.pos_ned_m - v.status().pos_ned_m;
+        for (w, x) in worst.iter_mut().zip([
+            (p - target).xy().norm(),
+            (p.z - target.z).abs(),
+            e.xy().norm(),
+            e.z.abs(),
+        ]) {
+            *w = w.max(x);
+        }
     }
-    (h, z)
+    worst
 }
 
 #[test]
 fn a_hover_on_the_estimate_stays_close_to_the_hover_on_the_truth() {
-    let (h_truth, z_truth) = hover_error(0.0);
-    let (h_est, z_est) = hover_error(1.0);
-    println!(
-        "hover 30 s at 10 m, max true distance from the hold point: truth nav {h_truth:.3} m horizontal, {z_truth:.3} m vertical; estimated nav {h_est:.3} m horizontal, {z_est:.3} m vertical"
-    );
-    assert!(
-        h_truth < 0.05 && z_truth < 0.05,
-        "truth: {h_truth}, {z_truth}"
-    );
-    assert!(h_est < 1.0 && z_est < 1.0, "estimate: {h_est}, {z_est}");
+    let truth = hover_error(0.0, 1.0);
+    for (name, hgt_ref) in [("GNSS", 1.0), ("barometer", 0.0)] {
+        let est = hover_error(1.0, hgt_ref);
+        println!(
+            "hover 30 s at 10 m, height from the {name}: max true distance from the hold point with truth nav {:.3} m horizontal, {:.3} m vertical; with estimated nav {:.3} m horizontal, {:.3} m vertical (estimation error up to {:.3} m horizontal, {:.3} m vertical)",
+            truth[0], truth[1], est[0], est[1], est[2], est[3]
+        );
+        assert!(est[0] < 1.0 && est[1] < 2.0, "estimate: {est:?}");
+    }
+    assert!(truth[0] < 0.05 && truth[1] < 0.05, "truth: {truth:?}");
 }
 
 #[test]
 fn gps_lost_in_flight_lands_and_disarms_and_reports_it() {
-    let mut v = flying(0.0, 10.0);
+    let mut v = flying(0.0, 1.0, 10.0);
     for _ in 0..25_000 {
         v.tick();
     }

@@ -203,16 +203,17 @@ const AXIS_SIGMA0: [f64; 3] = [0.5, 0.3, 0.2];
 /// Per-sensor bookkeeping: the last sample time seen and when (vehicle time) it was new.
 #[derive(Debug, Clone, Copy, Default)]
 struct Seen {
-    sample_us: u64,
+    /// The last sample's time (None before the first: a first sample at time 0 is new).
+    sample_us: Option<u64>,
     fresh_at_us: Option<u64>,
     new: bool,
 }
 
 impl Seen {
     fn see(&mut self, sample_us: u64, now_us: u64) {
-        self.new = sample_us != self.sample_us;
+        self.new = self.sample_us != Some(sample_us);
         if self.new {
-            self.sample_us = sample_us;
+            self.sample_us = Some(sample_us);
             self.fresh_at_us = Some(now_us);
         }
     }

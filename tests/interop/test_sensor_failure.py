@@ -11,12 +11,17 @@ land and disarm. A failing step makes the later steps of that API fail at once; 
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from conftest import MavClient, first_match, wall_s
 from mavsdk_apis import KINDS, chain_step, flight_session
 
-TAKEOFF_ALT_M = 10.0
+# High enough that the fallback's descent lasts a while (GPS OK is injected while it descends).
+TAKEOFF_ALT_M = 25.0
+# Waits on the GCS link: under load pymavlink reads the socket seconds behind the vehicle.
+GCS_WAIT_S = 30.0
 PLUGINS = ("telemetry", "action", "failure", "param")
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR) and ESTIMATOR_STATUS flags.
 SENSOR_GPS = 32
@@ -47,6 +52,25 @@ def step(flight, request):
     yield from chain_step(flight, request)
 
 
+def drain(gcs, max_s: float = 1.0) -> None:
+    """Read what the GCS socket holds (for at most max_s), keeping its STATUSTEXTs: while MAVSDK waits,
+    telemetry at --speed fills the socket buffer and the kernel drops what comes next, texts included."""
+    deadline = time.monotonic() + max_s
+    while time.monotonic() < deadline:
+        m = gcs.conn.recv_match(blocking=False)
+        if m is None:
+            return
+        if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 1:
+            gcs.statustexts.append(m.text)
+
+
+def wait_text(gcs, fragment: str, timeout_s: float) -> None:
+    """A STATUSTEXT containing fragment (seen already since the last drain, or arriving within timeout_s)."""
+    if any(fragment in t for t in gcs.statustexts):
+        return
+    gcs.recv("STATUSTEXT", timeout_s, lambda m: fragment in m.text, f"STATUSTEXT '{fragment}'")
+
+
 def inject(drone, loop, unit, ftype, what):
     loop.run(drone.failure.inject(getattr(drone.FailureUnit, unit), getattr(drone.FailureType, ftype), 0), 15,
              what)
@@ -72,48 +96,51 @@ def test_takeoff(step):
     loop.run(drone.action.takeoff(), 10, "takeoff")
     loop.run(first_match(drone.stream("position"), lambda p: abs(p.relative_altitude_m - TAKEOFF_ALT_M) < 0.5,
                          "at takeoff altitude"), wall_s(40, 30), f"relative altitude {TAKEOFF_ALT_M} +- 0.5 m")
-    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), wall_s(20),
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), GCS_WAIT_S,
              "flight mode HOLD after takeoff")
 
 
 def test_gps_off_mid_flight_falls_back_to_land(step):
     drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    drain(gcs)
+    gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_GPS", "OFF", "inject GPS OFF (must be accepted)")
-    gcs.recv("GPS_RAW_INT", wall_s(5), lambda m: m.fix_type == 0 and m.satellites_visible == 0,
+    wait_text(gcs, "Failure injected: gps", GCS_WAIT_S)
+    wait_text(gcs, "GPS lost", GCS_WAIT_S)
+    gcs.recv("GPS_RAW_INT", GCS_WAIT_S, lambda m: m.fix_type == 0 and m.satellites_visible == 0,
              "GPS_RAW_INT without a fix")
-    gcs.recv("SYS_STATUS", wall_s(10), lambda m: not m.onboard_control_sensors_health & SENSOR_GPS,
+    gcs.recv("SYS_STATUS", GCS_WAIT_S, lambda m: not m.onboard_control_sensors_health & SENSOR_GPS,
              "SYS_STATUS with the GPS health bit cleared")
     assert gcs.recv("SYS_STATUS", 5).onboard_control_sensors_present & SENSOR_GPS, "the GPS is still present"
     # Dead reckoning for EKF2_NOAID_TOUT (5 s), then the position is invalid and the mode falls back.
-    gcs.recv("ESTIMATOR_STATUS", wall_s(20), lambda m: not m.flags & EST_POS_HORIZ_ABS and m.flags & EST_CONST_POS_MODE,
+    gcs.recv("ESTIMATOR_STATUS", GCS_WAIT_S, lambda m: not m.flags & EST_POS_HORIZ_ABS and m.flags & EST_CONST_POS_MODE,
              "ESTIMATOR_STATUS without a horizontal position")
-    gcs.recv("HEARTBEAT", wall_s(10), lambda m: m.custom_mode == AUTO_LAND, "HEARTBEAT in AUTO.LAND")
-    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.LAND, "LAND"), wall_s(10),
+    gcs.recv("HEARTBEAT", GCS_WAIT_S, lambda m: m.custom_mode == AUTO_LAND, "HEARTBEAT in AUTO.LAND")
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.LAND, "LAND"), GCS_WAIT_S,
              "MAVSDK flight mode LAND")
-    texts = " | ".join(gcs.statustexts)
-    assert "Failure injected: gps" in texts, texts
-    assert "GPS lost" in texts, texts
-    assert "Failsafe activated" in texts, texts
+    wait_text(gcs, "Failsafe activated", GCS_WAIT_S)
     # Descending.
     pos = loop.run(first_match(drone.stream("position_velocity_ned"), lambda pv: pv.velocity.down_m_s > 0.3,
-                               "descending"), wall_s(10), "descending in the fallback")
+                               "descending"), GCS_WAIT_S, "descending in the fallback")
     assert pos.position.down_m < -1.0, "still in the air"
 
 
 def test_gps_ok_restores(step):
     drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    drain(gcs)
+    gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_GPS", "OK", "inject GPS OK")
-    gcs.recv("GPS_RAW_INT", wall_s(5), lambda m: m.fix_type == 3, "GPS_RAW_INT with a 3D fix again")
-    gcs.recv("SYS_STATUS", wall_s(10), lambda m: m.onboard_control_sensors_health & SENSOR_GPS,
+    gcs.recv("GPS_RAW_INT", GCS_WAIT_S, lambda m: m.fix_type == 3, "GPS_RAW_INT with a 3D fix again")
+    gcs.recv("SYS_STATUS", GCS_WAIT_S, lambda m: m.onboard_control_sensors_health & SENSOR_GPS,
              "SYS_STATUS GPS health bit set again")
-    gcs.recv("ESTIMATOR_STATUS", wall_s(10), lambda m: m.flags & EST_POS_HORIZ_ABS, "ESTIMATOR_STATUS position valid")
+    gcs.recv("ESTIMATOR_STATUS", GCS_WAIT_S, lambda m: m.flags & EST_POS_HORIZ_ABS, "ESTIMATOR_STATUS position valid")
     # Back to the mode the fallback replaced (PX4's mode fallback clears with its condition).
-    gcs.recv("HEARTBEAT", wall_s(10), lambda m: m.custom_mode == AUTO_LOITER, "HEARTBEAT back in AUTO.LOITER")
-    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), wall_s(10),
+    gcs.recv("HEARTBEAT", GCS_WAIT_S, lambda m: m.custom_mode == AUTO_LOITER, "HEARTBEAT back in AUTO.LOITER")
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), GCS_WAIT_S,
              "MAVSDK flight mode HOLD")
-    loop.run(first_match(drone.stream("in_air"), lambda a: True, "in_air"), 5, "in_air")
-    texts = " | ".join(gcs.statustexts)
-    assert "GPS regained" in texts and "failsafe cleared" in texts, texts
+    assert loop.run(first_match(drone.stream("in_air"), lambda a: True, "in_air"), 5, "in_air"), "still flying"
+    wait_text(gcs, "GPS regained", GCS_WAIT_S)
+    wait_text(gcs, "failsafe cleared", GCS_WAIT_S)
 
 
 def test_unsupported_combinations(step):
@@ -126,16 +153,22 @@ def test_unsupported_combinations(step):
 
 def test_baro_off_falls_back_to_gnss_height_and_keeps_the_mode(step):
     drone, loop, gcs = step["drone"], step["loop"], step["gcs"]
+    drain(gcs)
+    gcs.statustexts.clear()
     loop.run(drone.param.set_param_int("EKF2_HGT_REF", 0), 10, "EKF2_HGT_REF = 0 (barometer)")
-    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: barometer" in m.text, "height source barometer")
+    wait_text(gcs, "Height source: barometer", GCS_WAIT_S)
+    drain(gcs)
+    gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_BARO", "OFF", "inject BARO OFF")
-    gcs.recv("SYS_STATUS", wall_s(10), lambda m: not m.onboard_control_sensors_health & SENSOR_BARO,
+    gcs.recv("SYS_STATUS", GCS_WAIT_S, lambda m: not m.onboard_control_sensors_health & SENSOR_BARO,
              "SYS_STATUS baro health bit cleared")
-    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: GNSS" in m.text, "fallback to the GNSS height")
+    wait_text(gcs, "Height source: GNSS", GCS_WAIT_S)
     hb = gcs.recv("HEARTBEAT", 5)
     assert hb.custom_mode == AUTO_LOITER, "a baro loss changes no mode"
+    drain(gcs)
+    gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_BARO", "OK", "inject BARO OK")
-    gcs.recv("STATUSTEXT", wall_s(10), lambda m: "Height source: barometer" in m.text, "back to the barometer")
+    wait_text(gcs, "Height source: barometer", GCS_WAIT_S)
 
 
 def test_land_and_disarm(step):
