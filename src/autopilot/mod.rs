@@ -22,6 +22,7 @@ pub mod manual;
 pub mod mission_exec;
 pub mod mode;
 pub mod mode_state;
+pub mod nav_failsafe;
 pub mod offboard;
 pub mod params;
 pub mod rtl;
