@@ -1,11 +1,13 @@
 //! Framing: one UDP datagram in, the MAVLink frames it holds out; messages in, MAVLink 2 frames
-//! out. Uses the `mavlink` crate's reader and writer (common dialect) one datagram at a time, so
-//! a truncated or hostile datagram can never hold back the next one.
+//! out. The reader is our own (linear in the input, every refusal counted by reason, unknown
+//! incompatibility flags refused); payloads are decoded and encoded with the `mavlink` crate's
+//! common dialect. One datagram at a time, so a truncated or hostile datagram can never hold
+//! back the next one.
 //!
 //! Owns no state but the outgoing sequence number; never sees sockets or the vehicle.
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, MavlinkVersion, Message};
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
 /// COMMAND_LONG message id.
 pub const MSG_COMMAND_LONG: u32 = 76;
@@ -95,6 +97,16 @@ pub enum Body {
     },
 }
 
+/// The signature block of a signed MAVLink 2 frame (incompat flag 0x01): the last 13 bytes of
+/// [`Frame::raw`]. Verified by the link (see `signing`), not here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SignatureBlock {
+    /// The sender's link id.
+    pub link_id: u8,
+    /// 10 µs units since 2015-01-01 00:00 UTC (48 bits).
+    pub timestamp: u64,
+}
+
 /// One frame of a datagram.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
@@ -104,48 +116,340 @@ pub struct Frame {
     pub component_id: u8,
     /// Wire version.
     pub version: MavlinkVersion,
+    /// Message id.
+    pub msg_id: u32,
     /// Content.
     pub body: Body,
-    /// The frame's bytes as received (for the tlog).
+    /// The signature block, if the frame is signed.
+    pub signature: Option<SignatureBlock>,
+    /// The frame's bytes as received (for the tlog; a signed frame's include its signature).
     pub raw: Vec<u8>,
 }
 
-/// Every CRC-valid frame in `datagram`, in order (v1 and v2, signed frames accepted without
-/// verifying the signature, unknown incompatibility flags refused by the reader). Garbage, bad
-/// CRCs and truncated tails are skipped; a sender with a 32-bit system id above 255 is dropped.
-/// Never panics; the work is bounded by the datagram's length.
-pub fn decode_datagram(datagram: &[u8], mut each: impl FnMut(Frame)) {
-    let mut reader = MavlinkReader::with_capacity(0, datagram);
-    for _ in 0..MAX_FRAMES_PER_DATAGRAM {
-        let Ok(raw) = reader.read_any_raw_message::<MavMessage>() else {
+/// Why bytes of a datagram were not a frame. Each candidate frame start (0xFD or 0xFE) that is
+/// refused counts once under its reason; the bytes between candidates count as garbage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reject {
+    /// The checksum does not match (with the message's CRC_EXTRA).
+    BadCrc,
+    /// A message id the common dialect does not define.
+    UnknownId,
+    /// A payload longer than the message's (MAVLink 2) or different from it (MAVLink 1).
+    BadLength,
+    /// MAVLink 2 incompatibility flags other than 0x01 (signed): the spec defines no others,
+    /// and a receiver must drop a frame with a flag it does not understand.
+    IncompatFlags,
+    /// The declared length runs past the end of the datagram.
+    Truncated,
+    /// The datagram cost more checksum work than [`SCAN_WORK_PER_BYTE`] allows; the rest was
+    /// dropped.
+    ScanBudget,
+    /// More than [`MAX_FRAMES_PER_DATAGRAM`] frames in one datagram; the rest was dropped.
+    FrameCap,
+}
+
+impl Reject {
+    /// Every reason, in counter order.
+    pub const ALL: [Reject; 7] = [
+        Reject::BadCrc,
+        Reject::UnknownId,
+        Reject::BadLength,
+        Reject::IncompatFlags,
+        Reject::Truncated,
+        Reject::ScanBudget,
+        Reject::FrameCap,
+    ];
+
+    /// The reason's name in `--stats` and at exit.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reject::BadCrc => "bad_crc",
+            Reject::UnknownId => "unknown_id",
+            Reject::BadLength => "bad_length",
+            Reject::IncompatFlags => "incompat_flags",
+            Reject::Truncated => "truncated",
+            Reject::ScanBudget => "scan_budget",
+            Reject::FrameCap => "frame_cap",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Framing counters: refusals per [`Reject`] reason and the garbage bytes skipped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RxCounts {
+    /// Bytes skipped that did not start a candidate frame.
+    pub garbage_bytes: u64,
+    /// Bytes run through the checksum (the reader's real work; at most
+    /// [`SCAN_WORK_PER_BYTE`] per datagram byte).
+    pub checksummed_bytes: u64,
+    rejects: [u64; Reject::ALL.len()],
+}
+
+impl RxCounts {
+    /// How many candidates were refused for `reason`.
+    pub fn rejected(&self, reason: Reject) -> u64 {
+        self.rejects[reason.index()]
+    }
+
+    /// All refusals.
+    pub fn rejected_total(&self) -> u64 {
+        self.rejects.iter().sum()
+    }
+
+    fn count(&mut self, reason: Reject) {
+        self.rejects[reason.index()] += 1;
+    }
+
+    /// `reason=count` for every nonzero reason, space separated ("none" if there are none).
+    pub fn summary(&self) -> String {
+        let mut s = String::new();
+        for r in Reject::ALL {
+            let n = self.rejected(r);
+            if n > 0 {
+                if !s.is_empty() {
+                    s.push(' ');
+                }
+                s.push_str(&format!("{}={n}", r.name()));
+            }
+        }
+        if s.is_empty() { "none".into() } else { s }
+    }
+}
+
+/// Checksum work allowed per datagram byte (plus one maximal frame): an honest datagram of
+/// back-to-back frames costs exactly one pass; hostile bytes that pass every cheap header check
+/// at every offset stop being scanned once this is spent, so framing is linear in the input.
+pub const SCAN_WORK_PER_BYTE: usize = 2;
+
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+const V1_HEADER: usize = 6;
+const V2_HEADER: usize = 10;
+const SIGNATURE_LEN: usize = 13;
+const IFLAG_SIGNED: u8 = 0x01;
+/// Message ids above this are unknown to the common dialect (its largest is 12920).
+const ID_TABLE_LEN: usize = 1 << 14;
+
+/// Per message id: CRC_EXTRA, the MAVLink 1 payload length (the base fields) and the longest
+/// MAVLink 2 payload (with extensions); zeros if unknown.
+#[derive(Debug, Clone, Copy, Default)]
+struct MsgInfo {
+    extra: u8,
+    v1_len: u8,
+    v2_len: u8,
+}
+
+fn id_table() -> &'static [MsgInfo] {
+    static TABLE: std::sync::OnceLock<Vec<MsgInfo>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = vec![MsgInfo::default(); ID_TABLE_LEN];
+        let mut buf = [0u8; 255];
+        for (id, slot) in t.iter_mut().enumerate() {
+            let id32 = id as u32;
+            let Some(m) = MavMessage::default_message_from_id(id32) else {
+                continue;
+            };
+            // MAVLink 1 serialization writes the base fields and cuts nothing.
+            let v1_len = m.ser(MavlinkVersion::V1, &mut buf).min(255);
+            // The longest MAVLink 2 payload: a message whose every byte is nonzero is not cut.
+            // Payloads of 0x01 bytes decode for nearly every message (enum value 1 exists);
+            // where none does, any length up to 255 passes this cheap check (the checksum and
+            // the work cap still apply).
+            let v2_len = [0x01u8, 0x02, 0x03]
+                .iter()
+                .find_map(|&fill| {
+                    MavMessage::parse(MavlinkVersion::V2, id32, &[fill; 255])
+                        .ok()
+                        .map(|full| full.ser(MavlinkVersion::V2, &mut buf))
+                })
+                .unwrap_or(255)
+                .max(v1_len);
+            *slot = MsgInfo {
+                extra: MavMessage::extra_crc(id32),
+                v1_len: v1_len as u8,
+                v2_len: v2_len.min(255) as u8,
+            };
+        }
+        t
+    })
+}
+
+/// The table entry of a known message id.
+fn msg_info(id: u32) -> Option<MsgInfo> {
+    let info = *id_table().get(id as usize)?;
+    (info.v1_len > 0 || info.v2_len > 0).then_some(info)
+}
+
+/// Every well-formed frame in `datagram`, in order (see [`decode_datagram_counted`]).
+pub fn decode_datagram(datagram: &[u8], each: impl FnMut(Frame)) {
+    let mut counts = RxCounts::default();
+    decode_datagram_counted(datagram, &mut counts, each);
+}
+
+/// Every well-formed frame in `datagram`, in order: MAVLink 1 and 2, signed frames with their
+/// signature block (not verified here), each refusal counted in `counts` by reason. A candidate
+/// frame is checked cheaply first (incompatibility flags, known message id, payload length,
+/// room in the datagram) and only then checksummed; refused, the scan resumes one byte after its
+/// start marker, found by a plain search for the next 0xFD/0xFE. Total checksum work is capped
+/// at [`SCAN_WORK_PER_BYTE`] per byte, so the cost is linear in the datagram's length whatever
+/// it holds. Never panics; nothing carries over to the next datagram.
+pub fn decode_datagram_counted(
+    datagram: &[u8],
+    counts: &mut RxCounts,
+    mut each: impl FnMut(Frame),
+) {
+    let mut work_left = datagram.len() * SCAN_WORK_PER_BYTE + 300;
+    let mut frames = 0usize;
+    let mut i = 0usize;
+    while i < datagram.len() {
+        let Some(off) = datagram[i..]
+            .iter()
+            .position(|&b| b == STX_V1 || b == STX_V2)
+        else {
+            counts.garbage_bytes += (datagram.len() - i) as u64;
             break;
         };
-        let Ok(system_id) = u8::try_from(raw.system_id()) else {
-            continue;
-        };
-        let msg_id = raw.message_id();
-        let version = raw.version();
-        let body = match MavMessage::parse(version, msg_id, raw.payload()) {
-            Ok(MavMessage::COMMAND_LONG(_)) | Err(_) if msg_id == MSG_COMMAND_LONG => {
-                Body::Command(RawCommand::from_payload(raw.payload(), false))
+        counts.garbage_bytes += off as u64;
+        i += off;
+        let rest = &datagram[i..];
+        match check_candidate(rest) {
+            Err(reason) => {
+                counts.count(reason);
+                i += 1;
             }
-            Ok(MavMessage::COMMAND_INT(_)) | Err(_) if msg_id == MSG_COMMAND_INT => {
-                Body::Command(RawCommand::from_payload(raw.payload(), true))
+            Ok(c) => {
+                if c.crc_span > work_left {
+                    counts.count(Reject::ScanBudget);
+                    break;
+                }
+                work_left -= c.crc_span;
+                counts.checksummed_bytes += c.crc_span as u64;
+                let crc = mavlink::calculate_crc(&rest[1..c.crc_span], c.extra);
+                let wire = u16::from_le_bytes([rest[c.crc_span], rest[c.crc_span + 1]]);
+                if crc != wire {
+                    counts.count(Reject::BadCrc);
+                    i += 1;
+                    continue;
+                }
+                if frames == MAX_FRAMES_PER_DATAGRAM {
+                    counts.count(Reject::FrameCap);
+                    break;
+                }
+                frames += 1;
+                let raw = &rest[..c.total];
+                each(frame_from(raw, &c));
+                i += c.total;
             }
-            Ok(m) => Body::Message(Box::new(m)),
-            Err(_) => Body::Undecodable { msg_id },
-        };
-        let bytes = match &raw {
-            MAVLinkMessageRaw::V1(r) => r.raw_bytes().to_vec(),
-            MAVLinkMessageRaw::V2(r) => r.raw_bytes().to_vec(),
-        };
-        each(Frame {
-            system_id,
-            component_id: raw.component_id(),
-            version,
-            body,
-            raw: bytes,
-        });
+        }
+    }
+}
+
+/// A candidate that passed the cheap checks.
+struct Candidate {
+    version: MavlinkVersion,
+    msg_id: u32,
+    extra: u8,
+    header: usize,
+    payload_len: usize,
+    /// STX..payload end: the checksum covers `[1..crc_span]`, the CRC sits at `crc_span`.
+    crc_span: usize,
+    total: usize,
+    signed: bool,
+}
+
+fn check_candidate(b: &[u8]) -> Result<Candidate, Reject> {
+    let v2 = b[0] == STX_V2;
+    let header = if v2 { V2_HEADER } else { V1_HEADER };
+    if b.len() < header + 2 {
+        return Err(Reject::Truncated);
+    }
+    let payload_len = usize::from(b[1]);
+    let (msg_id, signed) = if v2 {
+        let flags = b[2];
+        if flags & !IFLAG_SIGNED != 0 {
+            return Err(Reject::IncompatFlags);
+        }
+        (
+            u32::from_le_bytes([b[7], b[8], b[9], 0]),
+            flags & IFLAG_SIGNED != 0,
+        )
+    } else {
+        (u32::from(b[5]), false)
+    };
+    let Some(info) = msg_info(msg_id) else {
+        return Err(Reject::UnknownId);
+    };
+    let extra = info.extra;
+    // MAVLink 2 cuts trailing zeros (at least one byte stays); MAVLink 1 always sends the
+    // base fields whole.
+    let len_ok = if v2 {
+        payload_len >= 1 && payload_len <= usize::from(info.v2_len)
+    } else {
+        payload_len == usize::from(info.v1_len)
+    };
+    if !len_ok {
+        return Err(Reject::BadLength);
+    }
+    let crc_span = header + payload_len;
+    let total = crc_span + 2 + if signed { SIGNATURE_LEN } else { 0 };
+    if b.len() < total {
+        return Err(Reject::Truncated);
+    }
+    Ok(Candidate {
+        version: if v2 {
+            MavlinkVersion::V2
+        } else {
+            MavlinkVersion::V1
+        },
+        msg_id,
+        extra,
+        header,
+        payload_len,
+        crc_span,
+        total,
+        signed,
+    })
+}
+
+fn frame_from(raw: &[u8], c: &Candidate) -> Frame {
+    let (system_id, component_id) = if c.header == V2_HEADER {
+        (raw[5], raw[6])
+    } else {
+        (raw[3], raw[4])
+    };
+    let payload = &raw[c.header..c.header + c.payload_len];
+    let msg_id = c.msg_id;
+    let body = match MavMessage::parse(c.version, msg_id, payload) {
+        Ok(MavMessage::COMMAND_LONG(_)) | Err(_) if msg_id == MSG_COMMAND_LONG => {
+            Body::Command(RawCommand::from_payload(payload, false))
+        }
+        Ok(MavMessage::COMMAND_INT(_)) | Err(_) if msg_id == MSG_COMMAND_INT => {
+            Body::Command(RawCommand::from_payload(payload, true))
+        }
+        Ok(m) => Body::Message(Box::new(m)),
+        Err(_) => Body::Undecodable { msg_id },
+    };
+    let signature = c.signed.then(|| {
+        let s = &raw[c.crc_span + 2..];
+        let mut ts = [0u8; 8];
+        ts[..6].copy_from_slice(&s[1..7]);
+        SignatureBlock {
+            link_id: s[0],
+            timestamp: u64::from_le_bytes(ts),
+        }
+    });
+    Frame {
+        system_id,
+        component_id,
+        version: c.version,
+        msg_id,
+        body,
+        signature,
+        raw: raw.to_vec(),
     }
 }
 
@@ -155,6 +459,10 @@ pub struct Encoder {
     system_id: u8,
     component_id: u8,
     sequence: u8,
+    /// Signs every frame when set.
+    signer: Option<super::signing::Signer>,
+    /// The signing timestamp "now" (10 µs since 2015), set by the link before it sends.
+    timestamp: u64,
 }
 
 impl Encoder {
@@ -164,6 +472,30 @@ impl Encoder {
             system_id,
             component_id,
             sequence: 0,
+            signer: None,
+            timestamp: 0,
+        }
+    }
+
+    /// Sign every frame from now on (None: stop signing).
+    pub fn set_signer(&mut self, signer: Option<super::signing::Signer>) {
+        self.signer = signer;
+    }
+
+    /// The signer, if frames are signed.
+    pub fn signer(&self) -> Option<&super::signing::Signer> {
+        self.signer.as_ref()
+    }
+
+    /// The signing clock: frames signed from now on carry at least `timestamp`.
+    pub fn set_timestamp(&mut self, timestamp: u64) {
+        self.timestamp = timestamp;
+    }
+
+    fn finish(&mut self, out: &mut Vec<u8>, start: usize, crc_extra: u8) -> usize {
+        match self.signer.as_mut() {
+            Some(s) => s.sign(out, start, crc_extra, self.timestamp),
+            None => out.len() - start,
         }
     }
 
@@ -188,7 +520,7 @@ impl Encoder {
         let start = out.len();
         // Writing into a Vec cannot fail.
         let _ = mavlink::write_v2_msg(out, header, msg);
-        out.len() - start
+        self.finish(out, start, MavMessage::extra_crc(msg.message_id()))
     }
 
     /// Append a COMMAND_ACK built byte by byte, for command ids the dialect has no enum value for.
@@ -225,7 +557,7 @@ impl Encoder {
         out.extend_from_slice(&payload[..len]);
         let crc = mavlink::calculate_crc(&out[start + 1..], COMMAND_ACK_CRC_EXTRA);
         out.extend_from_slice(&crc.to_le_bytes());
-        out.len() - start
+        self.finish(out, start, COMMAND_ACK_CRC_EXTRA)
     }
 }
 
@@ -403,6 +735,99 @@ mod tests {
             // ...and the next datagram always decodes on its own: nothing carries over.
             assert_eq!(frames(&good).len(), 1);
         }
+    }
+
+    fn counts_of(d: &[u8]) -> (usize, RxCounts) {
+        let mut c = RxCounts::default();
+        let mut n = 0;
+        decode_datagram_counted(d, &mut c, |_| n += 1);
+        (n, c)
+    }
+
+    #[test]
+    fn every_refusal_is_counted_under_its_reason() {
+        let mut good = Vec::new();
+        Encoder::new(255, 190).encode(&heartbeat(), &mut good);
+        let crc_end = good.len() - 2;
+        let with_flags = |flags: u8| {
+            let mut d = good.clone();
+            d[2] = flags;
+            let crc = mavlink::calculate_crc(&d[1..crc_end], HEARTBEAT_DATA::EXTRA_CRC);
+            d[crc_end..].copy_from_slice(&crc.to_le_bytes());
+            d
+        };
+        // Incompat flag 0x02 (the crate's 32-bit system id extension, not in the spec).
+        let (n, c) = counts_of(&with_flags(0x02));
+        assert_eq!((n, c.rejected(Reject::IncompatFlags)), (0, 1));
+        let mut bad_crc = good.clone();
+        let last = bad_crc.len() - 1;
+        bad_crc[last] ^= 1;
+        assert_eq!(counts_of(&bad_crc).1.rejected(Reject::BadCrc), 1);
+        let mut unknown = good.clone();
+        unknown[7] = 0xFF;
+        unknown[8] = 0xFF; // id 0xFFFF: not in the dialect
+        assert_eq!(counts_of(&unknown).1.rejected(Reject::UnknownId), 1);
+        let mut long = good.clone();
+        long[1] = 200; // a 200-byte HEARTBEAT
+        long.resize(300, 0);
+        assert_eq!(counts_of(&long).1.rejected(Reject::BadLength), 1);
+        assert_eq!(
+            counts_of(&good[..good.len() - 1])
+                .1
+                .rejected(Reject::Truncated),
+            1
+        );
+        let (n, c) = counts_of(&[b"junk".as_slice(), &good].concat());
+        assert_eq!((n, c.garbage_bytes, c.rejected_total()), (1, 4, 0));
+        // More frames than the cap in one datagram.
+        let many: Vec<u8> = (0..MAX_FRAMES_PER_DATAGRAM + 3)
+            .flat_map(|_| good.clone())
+            .collect();
+        let (n, c) = counts_of(&many);
+        assert_eq!(
+            (n, c.rejected(Reject::FrameCap)),
+            (MAX_FRAMES_PER_DATAGRAM, 1)
+        );
+        assert!(c.summary().contains("frame_cap=1"), "{}", c.summary());
+    }
+
+    /// Checksum work per datagram, measured by counting: the reader never checksums more
+    /// than SCAN_WORK_PER_BYTE bytes per input byte (plus one frame), whatever the input.
+    #[test]
+    fn framing_is_linear_in_the_input_whatever_it_holds() {
+        // The worst input for a naive reader: a valid-looking maximal header at every offset.
+        // A GPS_RAW_INT-sized header (id 24 is known; its v2 payload is 52 bytes) repeated:
+        // every offset is a candidate that passes the cheap checks and fails the checksum.
+        let mut evil = Vec::new();
+        while evil.len() < 65_000 {
+            evil.extend_from_slice(&[0xFD, 52, 0, 0, 0xFD, 52, 0, 0, 24, 0]);
+        }
+        let mut good = Vec::new();
+        Encoder::new(255, 190).encode(&heartbeat(), &mut good);
+        let mut rng = crate::testutil::Lcg(99);
+        let random: Vec<u8> = (0..65_000).map(|_| rng.next() as u8).collect();
+        for input in [vec![0xFE; 65_000], vec![0xFD; 65_000], evil, random] {
+            let (n, c) = counts_of(&input);
+            assert_eq!(n, 0);
+            let len = input.len() as u64;
+            assert!(
+                c.checksummed_bytes <= len * SCAN_WORK_PER_BYTE as u64 + 300,
+                "{} bytes checksummed for {len}: {}",
+                c.checksummed_bytes,
+                c.summary()
+            );
+            // Every byte is either garbage or one candidate start.
+            assert!(c.garbage_bytes + c.rejected_total() - c.rejected(Reject::ScanBudget) <= len);
+            // A real frame after the junk is still found when the budget allows it...
+            let mut short = input[..1_000].to_vec();
+            short.extend_from_slice(&good);
+            assert_eq!(counts_of(&short).0, 1, "{}", counts_of(&short).1.summary());
+        }
+        // 0xFE junk (MAVLink 1 headers with length 254 for id 254, DEBUG, 9 bytes) is refused
+        // by the length check alone: no checksum at all.
+        let (_, c) = counts_of(&[0xFE; 65_000]);
+        assert_eq!(c.rejected(Reject::BadLength), 65_000 - 8 + 1);
+        assert_eq!(c.rejected(Reject::BadCrc), 0);
     }
 
     #[test]

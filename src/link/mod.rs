@@ -8,8 +8,11 @@
 
 pub mod codec;
 pub mod ftp;
+pub mod guard;
 pub mod logs;
 pub mod mission;
+pub mod peers;
+pub mod signing;
 pub mod telemetry;
 pub mod tlog;
 
@@ -284,6 +287,8 @@ pub struct Link {
     params_seen: Option<u64>,
     /// When the changes after `params_seen` go out.
     params_broadcast_at: Option<u64>,
+    /// Budgets, signing, refusal counters (see `guard`).
+    guard: guard::Guard,
 }
 
 fn finite(v: f32) -> Option<f64> {
@@ -358,7 +363,36 @@ impl Link {
             log_scratch: Vec::with_capacity(16),
             params_seen: None,
             params_broadcast_at: None,
+            guard: guard::Guard::new(),
         }
+    }
+
+    /// The link's defences: budgets, signing and refusal counters.
+    pub fn guard(&self) -> &guard::Guard {
+        &self.guard
+    }
+
+    /// Sign what this link sends and verify what it receives with `key` (None: neither), as
+    /// signing link id `link_id`; `clock_base` is the signing timestamp at vehicle time 0.
+    pub fn set_signing(&mut self, key: Option<&signing::SigningKey>, link_id: u8, clock_base: u64) {
+        self.guard.set_key(key, clock_base);
+        self.encoder
+            .set_signer(key.map(|k| signing::Signer::new(k, link_id)));
+    }
+
+    /// The signing state to persist: the key and the last timestamp used or accepted.
+    pub fn signing_key(&self) -> Option<signing::SigningKey> {
+        self.guard.current_key().map(|k| signing::SigningKey {
+            timestamp: k
+                .timestamp
+                .max(self.encoder.signer().map_or(0, |s| s.last_timestamp())),
+            ..k
+        })
+    }
+
+    /// A SETUP_SIGNING on this link changed the key since the last call.
+    pub fn take_key_change(&mut self) -> Option<Option<signing::SigningKey>> {
+        self.guard.take_key_change()
     }
 
     /// Which link this is.
@@ -381,6 +415,7 @@ impl Link {
         let n = self.encoder.encode(msg, &mut out.tx);
         out.tx_frames.push((s, n));
         self.stats.tx_frames += 1;
+        self.guard.spend(n);
     }
 
     fn send_ack(&mut self, command: u16, result: CommandResult, to: (u8, u8), out: &mut Outbox) {
@@ -390,6 +425,7 @@ impl Link {
             .encode_raw_ack(command, result.mav_result(), to.0, to.1, &mut out.tx);
         out.tx_frames.push((s, n));
         self.stats.tx_frames += 1;
+        self.guard.spend(n);
         self.stats.commands += 1;
     }
 
@@ -439,6 +475,8 @@ impl Link {
 
     /// Streams due at `now_us`, and the next parameters of a list request.
     pub fn poll(&mut self, now_us: u64, api: &mut dyn VehicleApi, out: &mut Outbox) {
+        self.guard.new_tick(now_us);
+        self.encoder.set_timestamp(self.guard.timestamp(now_us));
         {
             let api: &dyn VehicleApi = api;
             let st = api.status();
@@ -446,13 +484,19 @@ impl Link {
                 scheduler,
                 encoder,
                 stats,
+                guard,
                 ..
             } = self;
             let mut emit = |m: &MavMessage| {
+                // The heartbeat always goes out; other streams only within the budget.
+                if m.message_id() != telemetry::id::HEARTBEAT && !guard.stream_allowed() {
+                    return;
+                }
                 let s = out.tx.len();
                 let n = encoder.encode(m, &mut out.tx);
                 out.tx_frames.push((s, n));
                 stats.tx_frames += 1;
+                guard.spend(n);
             };
             scheduler.due(now_us, |id| {
                 if id == telemetry::id::MISSION_CURRENT {
@@ -591,11 +635,23 @@ impl Link {
         out: &mut Outbox,
     ) {
         self.stats.rx_datagrams += 1;
-        codec::decode_datagram(datagram, |f| {
-            out.push_rx(&f.raw);
+        if !self.guard.admit_datagram(datagram.len()) {
+            return;
+        }
+        self.encoder.set_timestamp(self.guard.timestamp(now_us));
+        let mut counts = *self.guard.framing_mut();
+        codec::decode_datagram_counted(datagram, &mut counts, |f| {
+            if !self.guard.admit_frame(&f, self.system_id) {
+                return;
+            }
+            // The key exchange is never logged.
+            if f.msg_id != signing::MSG_SETUP_SIGNING {
+                out.push_rx(&f.raw);
+            }
             self.stats.rx_frames += 1;
             self.handle_frame(f, now_us, api, out);
         });
+        *self.guard.framing_mut() = counts;
     }
 
     fn for_us(&self, target_system: u8, target_component: u8) -> bool {
@@ -835,6 +891,22 @@ impl Link {
                 };
                 self.send(&MavMessage::PING(reply), out);
             }
+            MavMessage::SETUP_SIGNING(d) if self.for_us(d.target_system, d.target_component) => {
+                // All zeros turn signing off (the MAVLink signing guide's rule).
+                let key = (d.secret_key != [0u8; 32] || d.initial_timestamp != 0).then_some(
+                    signing::SigningKey {
+                        secret: d.secret_key,
+                        timestamp: d.initial_timestamp,
+                    },
+                );
+                let link_id = self
+                    .encoder
+                    .signer()
+                    .map_or(self.kind as u8, |s| s.link_id());
+                let base = self.guard.clock_base();
+                self.set_signing(key.as_ref(), link_id, base);
+                self.guard.note_key_change(key);
+            }
             MavMessage::TIMESYNC(d) if d.tc1 == 0 => {
                 let reply = TIMESYNC_DATA {
                     tc1: (now_us as i64).saturating_mul(1000),
@@ -897,12 +969,18 @@ impl Link {
                         self.send(&m, out);
                         return;
                     }
-                    let Link { encoder, stats, .. } = self;
+                    let Link {
+                        encoder,
+                        stats,
+                        guard,
+                        ..
+                    } = self;
                     telemetry::build(id, &st, &mut |m| {
                         let s = out.tx.len();
                         let n = encoder.encode(m, &mut out.tx);
                         out.tx_frames.push((s, n));
                         stats.tx_frames += 1;
+                        guard.spend(n);
                     });
                 } else {
                     self.send_ack(c.command, CommandResult::Unsupported, sender, out);

@@ -16,11 +16,13 @@ use tokio::net::UdpSocket;
 
 use super::config::VehicleConfig;
 use super::station::{LinkOutput, Output, Station, link_name};
+use super::tlog_writer::TlogThread;
 use super::vehicle::Vehicle;
 use crate::autopilot::Param;
+use crate::autopilot::Severity;
 use crate::config::Scenario;
 use crate::frames::Geodetic;
-use crate::link::tlog::TlogWriter;
+use crate::link::signing::{SigningKey, timestamp_from_unix_us};
 use crate::link::{LinkKind, VehicleApi};
 
 /// Ticks later than this behind schedule are dropped (the vehicle slows instead of racing).
@@ -89,6 +91,11 @@ pub struct RunArgs {
     /// Home altitude AMSL (m) [default: the plan's, else 488].
     #[arg(long, allow_negative_numbers = true)]
     pub home_alt: Option<f64>,
+    /// MAVLink 2 signing key file (32 bytes, or 32 + an 8-byte little-endian timestamp, or 64
+    /// hex digits): sign everything sent, refuse unsigned or badly signed frames (RADIO_STATUS
+    /// excepted). The key and the last timestamp are written back at exit and on SETUP_SIGNING.
+    #[arg(long)]
+    pub signing_key: Option<PathBuf>,
 }
 
 impl Default for RunArgs {
@@ -111,6 +118,7 @@ impl Default for RunArgs {
             home_lat: None,
             home_lon: None,
             home_alt: None,
+            signing_key: None,
         }
     }
 }
@@ -207,12 +215,19 @@ impl Wire {
             self.tlog.write(f);
         }
         for f in out.tx_frames() {
-            match self.sender.send_to(f, out.dest()) {
-                Ok(_) => {
-                    self.sent += 1;
-                    self.tlog.write(f);
+            // Every peer gets every frame (link::peers); logged once if it reached any.
+            let mut reached = false;
+            for dest in out.dests() {
+                match self.sender.send_to(f, dest) {
+                    Ok(_) => {
+                        self.sent += 1;
+                        reached = true;
+                    }
+                    Err(_) => self.dropped += 1,
                 }
-                Err(_) => self.dropped += 1,
+            }
+            if reached {
+                self.tlog.write(f);
             }
         }
     }
@@ -224,44 +239,80 @@ fn transmit(wires: &mut [Wire; 2], output: &Output) {
     }
 }
 
-struct Tlog(Option<TlogWriter>);
+struct Tlog(Option<TlogThread>);
 
 impl Tlog {
     fn create(path: &Path) -> Result<Self> {
-        let w = TlogWriter::create(path)
+        let w = TlogThread::create(path)
             .with_context(|| format!("creating the tlog {}", path.display()))?;
         tracing::info!("tlog: {}", path.display());
         Ok(Tlog(Some(w)))
     }
 
     fn write(&mut self, frame: &[u8]) {
-        if let Some(w) = self.0.as_mut() {
+        if let Some(w) = self.0.as_ref() {
             let us = SystemTime::now()
                 .duration_since(UNIX_EPOCH)
                 .map(|d| d.as_micros() as u64)
                 .unwrap_or(0);
-            if let Err(e) = w.write(us, frame) {
-                tracing::warn!("tlog write failed, logging stopped: {e}");
-                self.0 = None;
-            }
+            w.write(us, frame);
         }
     }
 
     /// Push the buffered frames to the file (the log protocol is about to read it).
     fn flush(&mut self) {
-        if let Some(w) = self.0.as_mut()
-            && let Err(e) = w.flush()
-        {
-            tracing::warn!("tlog flush failed: {e}");
+        if let Some(w) = self.0.as_ref() {
+            w.flush();
         }
     }
 
+    /// The write failure that stopped this tlog, once.
+    fn take_failure(&self) -> Option<String> {
+        self.0.as_ref().and_then(TlogThread::take_failure)
+    }
+
     fn finish(&mut self, link: &str) -> Result<()> {
-        if let Some(mut w) = self.0.take() {
-            w.flush().context("flushing the tlog")?;
-            tracing::info!("{link} tlog: {} frames written", w.frames());
+        if let Some(w) = self.0.take() {
+            let r = w.finish();
+            match r.failure {
+                Some(f) => tracing::error!(
+                    "{link} tlog: write failed ({f}); logging stopped: {} frames written, {} lost",
+                    r.written,
+                    r.lost
+                ),
+                None if r.lost > 0 => tracing::warn!(
+                    "{link} tlog: {} frames written, {} lost (the disk could not keep up)",
+                    r.written,
+                    r.lost
+                ),
+                None => tracing::info!("{link} tlog: {} frames written", r.written),
+            }
         }
         Ok(())
+    }
+}
+
+/// Tell every link's peers (STATUSTEXT CRITICAL) that a tlog stopped.
+fn report_tlog_failures(wires: &mut [Wire; 2], station: &mut Station) {
+    for k in 0..wires.len() {
+        if let Some(e) = wires[k].tlog.take_failure() {
+            let text = format!(
+                "{} tlog write failed, logging stopped: {e}",
+                wires[k].name()
+            );
+            tracing::error!("{text}");
+            transmit(wires, station.announce(Severity::Critical, &text));
+        }
+    }
+}
+
+/// Write the signing key and its latest timestamp back to `path`.
+fn save_signing_key(path: Option<&Path>, station: &Station) {
+    let (Some(path), Some(key)) = (path, station.signing_key()) else {
+        return;
+    };
+    if let Err(e) = std::fs::write(path, key.to_bytes()) {
+        tracing::warn!("signing key: writing {} failed: {e}", path.display());
     }
 }
 
@@ -396,6 +447,28 @@ async fn run_async(args: RunArgs) -> Result<()> {
         bind(LinkKind::Api, config.api_local, tlog_api)?,
     ];
     let mut station = Station::new(vehicle, &config);
+    if let Some(path) = &args.signing_key {
+        let bytes = std::fs::read(path)
+            .with_context(|| format!("reading the signing key {}", path.display()))?;
+        let key = SigningKey::parse(&bytes)
+            .with_context(|| format!("the signing key {}", path.display()))?;
+        let now_us = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_micros() as u64)
+            .unwrap_or(0);
+        station.set_signing(Some(&key), timestamp_from_unix_us(now_us));
+        tracing::info!(
+            "signing: frames signed, unsigned frames refused (key {})",
+            path.display()
+        );
+    } else {
+        // A SETUP_SIGNING may set a key later: its timestamps run from now.
+        let now_us = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_micros() as u64)
+            .unwrap_or(0);
+        station.set_signing(None, timestamp_from_unix_us(now_us));
+    }
     // First heartbeat (and every stream) at once.
     transmit(&mut wires, station.tick());
     let first_frames_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -406,7 +479,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
             .map(|a| a.to_string())
             .unwrap_or_default();
         tracing::info!(
-            "{} link: local udp {} -> remote udp {} (sysid {}, compid 1; replies go to whoever speaks)",
+            "{} link: local udp {} -> remote udp {} (sysid {}, compid 1; every peer that addresses us is served)",
             w.name(),
             local,
             station.peer(w.kind),
@@ -460,6 +533,10 @@ async fn run_async(args: RunArgs) -> Result<()> {
                         }
                     }
                     transmit(&mut wires, station.tick());
+                    report_tlog_failures(&mut wires, &mut station);
+                    if station.take_key_change() {
+                        save_signing_key(args.signing_key.as_deref(), &station);
+                    }
                     ticks_since_epoch += 1;
                     next_deadline = epoch + tick_wall.mul_f64(ticks_since_epoch as f64 + 1.0);
                     let now = Instant::now();
@@ -483,6 +560,7 @@ async fn run_async(args: RunArgs) -> Result<()> {
                 if args.stats && last_stats.elapsed() >= Duration::from_secs(10) {
                     last_stats = Instant::now();
                     log_stats(&lateness, wall0, vt0, station.vehicle(), args.speed, dropped_ticks);
+                    log_guard_stats(&station);
                 }
             }
             // A datagram on one link: handle it, then give the other link one datagram too, so a
@@ -515,9 +593,16 @@ async fn run_async(args: RunArgs) -> Result<()> {
             args.speed,
             dropped_ticks,
         );
+        log_guard_stats(&station);
     }
+    save_signing_key(args.signing_key.as_deref(), &station);
     for w in wires.iter_mut() {
         w.tlog.finish(w.name())?;
+        tracing::info!(
+            "{} link: {}",
+            w.name(),
+            station.link(w.kind).guard().stats().summary()
+        );
         let s = station.link(w.kind).stats();
         tracing::info!(
             "{} link: {} datagrams / {} frames in, {} frames out, {} dropped (socket full or unreachable)",
@@ -533,6 +618,17 @@ async fn run_async(args: RunArgs) -> Result<()> {
         station.vehicle().time_us() as f64 * 1e-6
     );
     Ok(())
+}
+
+/// Each link's budgets, refusals per reason and signing verdicts (`--stats`).
+fn log_guard_stats(station: &Station) {
+    for kind in [LinkKind::Gcs, LinkKind::Api] {
+        tracing::info!(
+            "stats: {} link: {}",
+            link_name(kind),
+            station.link(kind).guard().stats().summary()
+        );
+    }
 }
 
 fn log_stats(

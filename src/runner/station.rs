@@ -17,6 +17,8 @@ use std::net::SocketAddr;
 
 use super::config::VehicleConfig;
 use super::vehicle::Vehicle;
+use crate::link::peers::{self, PeerSet};
+use crate::link::signing::SigningKey;
 use crate::link::{Link, LinkKind, MissionBroadcast, Outbox};
 
 /// Both links, in [`Output`] order.
@@ -42,6 +44,8 @@ pub fn link_name(kind: LinkKind) -> &'static str {
 pub struct LinkOutput {
     kind: LinkKind,
     dest: SocketAddr,
+    /// Every peer of the link (`dest` first).
+    dests: Vec<SocketAddr>,
     frames: Outbox,
 }
 
@@ -51,10 +55,15 @@ impl LinkOutput {
         self.kind
     }
 
-    /// Where this link's frames go: its peer (the last sender of a valid frame, else the
-    /// configured remote).
+    /// The link's primary peer: the one heard most recently (at first the configured remote).
     pub fn dest(&self) -> SocketAddr {
         self.dest
+    }
+
+    /// Where this link's frames go: every active peer (see `link::peers`), the primary first.
+    /// Each frame is sent to each of them.
+    pub fn dests(&self) -> &[SocketAddr] {
+        &self.dests
     }
 
     /// The frames to send, in order, each its own datagram.
@@ -90,10 +99,8 @@ impl Output {
 #[derive(Debug)]
 struct Peered {
     link: Link,
-    /// The configured remote until a client sends a valid frame; then that client.
-    peer: SocketAddr,
-    /// The peer has been logged (the first valid frame is logged even from the configured remote).
-    announced: bool,
+    /// Who the link serves: the configured remote, then every sender of a qualifying frame.
+    peers: PeerSet<SocketAddr>,
 }
 
 /// One live vehicle and its links. See the module docs.
@@ -105,6 +112,36 @@ pub struct Station {
     /// The first tick announces the vehicle (every stream once at vehicle time 0) without
     /// stepping it.
     started: bool,
+    /// A SETUP_SIGNING changed the key since the runner last asked.
+    key_changed: bool,
+}
+
+/// Point `out` at the peers.
+fn fill_dests(peers: &PeerSet<SocketAddr>, out: &mut LinkOutput) {
+    if let Some(primary) = peers.primary() {
+        out.dest = primary;
+    }
+    out.dests.clear();
+    out.dests.push(out.dest);
+    out.dests.extend(peers.addrs().filter(|a| *a != out.dest));
+}
+
+/// The link's peer changes, at most one line a second.
+fn log_peer_changes(kind: LinkKind, peers: &mut PeerSet<SocketAddr>, now_us: u64) {
+    if let Some(l) = peers.take_log(now_us) {
+        let last = l
+            .last_added
+            .map(|a| format!(" (latest {a})"))
+            .unwrap_or_default();
+        tracing::info!(
+            "{} link: {} new peer(s){last}, {} expired, {} refused (set full); serving {}",
+            link_name(kind),
+            l.added,
+            l.expired,
+            l.refused,
+            l.peers
+        );
+    }
 }
 
 impl Station {
@@ -116,18 +153,19 @@ impl Station {
             vehicle,
             links: KINDS.map(|kind| Peered {
                 link: Link::new(kind, config.system_id),
-                peer: remotes[slot(kind)],
-                announced: false,
+                peers: PeerSet::new(remotes[slot(kind)]),
             }),
             mission: MissionBroadcast::default(),
             output: Output {
                 links: KINDS.map(|kind| LinkOutput {
                     kind,
                     dest: remotes[slot(kind)],
+                    dests: Vec::with_capacity(peers::MAX_PEERS),
                     frames: Outbox::new(),
                 }),
             },
             started: false,
+            key_changed: false,
         }
     }
 
@@ -143,6 +181,9 @@ impl Station {
         self.started = true;
         let now_us = self.vehicle.time_us();
         for (p, out) in self.links.iter_mut().zip(self.output.links.iter_mut()) {
+            p.peers.expire(now_us);
+            log_peer_changes(out.kind, &mut p.peers, now_us);
+            fill_dests(&p.peers, out);
             p.link.poll(now_us, &mut self.vehicle, &mut out.frames);
         }
         &self.output
@@ -156,22 +197,33 @@ impl Station {
         let now_us = self.vehicle.time_us();
         let p = &mut self.links[i];
         let out = &mut self.output.links[i];
+        // A qualifying frame makes its sender a peer (before the reply goes out, so the reply
+        // reaches it); any accepted frame keeps a peer alive. Garbage, MAVLink 1, foreign or
+        // spoofed frames never take the telemetry.
         p.link
             .handle_datagram(datagram, now_us, &mut self.vehicle, &mut out.frames);
-        // Only a datagram with a CRC-valid MAVLink frame makes its sender the peer: garbage
-        // cannot hijack the telemetry.
-        if out.frames.rx_frames().next().is_some() && (p.peer != from || !p.announced) {
-            tracing::info!(
-                "{} link: peer {} spoke; replies go there",
-                link_name(link),
-                from
-            );
-            p.peer = from;
-            p.announced = true;
-            out.dest = from;
+        if p.link.guard().qualified() {
+            p.peers.adopt(from, now_us);
+        } else if out.frames.rx_frames().next().is_some() {
+            p.peers.heard(from, now_us);
+        }
+        log_peer_changes(link, &mut p.peers, now_us);
+        fill_dests(&p.peers, out);
+        if let Some(key) = p.link.take_key_change() {
+            self.on_key_change(i, key);
         }
         self.echo_to_other_link(i);
         self.relay_vehicle_news();
+        &self.output
+    }
+
+    /// Send a STATUSTEXT on every link, to every peer (the runner's own news: a tlog that
+    /// stopped).
+    pub fn announce(&mut self, severity: crate::autopilot::Severity, text: &str) -> &Output {
+        self.begin_output();
+        for (p, out) in self.links.iter_mut().zip(self.output.links.iter_mut()) {
+            p.link.send_statustext(severity, text, &mut out.frames);
+        }
         &self.output
     }
 
@@ -191,16 +243,64 @@ impl Station {
         &self.links[slot(kind)].link
     }
 
-    /// Where `kind`'s frames go now.
+    /// `kind`'s primary peer now (the one heard most recently).
     pub fn peer(&self, kind: LinkKind) -> SocketAddr {
-        self.links[slot(kind)].peer
+        let p = &self.links[slot(kind)];
+        p.peers
+            .primary()
+            .unwrap_or(self.output.links[slot(kind)].dest)
     }
 
-    /// Empty the output (keeping its buffers) and point each link at its peer.
+    /// Every peer `kind`'s frames go to now.
+    pub fn peers(&self, kind: LinkKind) -> impl Iterator<Item = SocketAddr> + '_ {
+        self.links[slot(kind)].peers.addrs()
+    }
+
+    /// Sign and verify on both links with `key` (None: no signing); `clock_base` is the signing
+    /// timestamp (10 µs since 2015) at vehicle time 0, from the runner's clock. The GCS link
+    /// signs as link id 0, the API link as 1.
+    pub fn set_signing(&mut self, key: Option<&SigningKey>, clock_base: u64) {
+        for (i, p) in self.links.iter_mut().enumerate() {
+            p.link.set_signing(key, i as u8, clock_base);
+        }
+    }
+
+    /// The signing key with the latest timestamp either link used or accepted (to persist).
+    pub fn signing_key(&self) -> Option<SigningKey> {
+        let keys = self.links.iter().filter_map(|p| p.link.signing_key());
+        keys.reduce(|a, b| if b.timestamp > a.timestamp { b } else { a })
+    }
+
+    /// True once after a SETUP_SIGNING changed the key: the runner persists
+    /// [`Station::signing_key`].
+    pub fn take_key_change(&mut self) -> bool {
+        std::mem::take(&mut self.key_changed)
+    }
+
+    /// A SETUP_SIGNING on link `from` set `key`: the other link takes it too.
+    fn on_key_change(&mut self, from: usize, key: Option<SigningKey>) {
+        let other = 1 - from;
+        let base = self.links[from].link.guard().clock_base();
+        self.links[other]
+            .link
+            .set_signing(key.as_ref(), other as u8, base);
+        self.key_changed = true;
+        tracing::warn!(
+            "{} link: SETUP_SIGNING {}",
+            link_name(KINDS[from]),
+            if key.is_some() {
+                "set a new signing key; unsigned frames are refused from now on"
+            } else {
+                "turned signing off"
+            }
+        );
+    }
+
+    /// Empty the output (keeping its buffers) and point each link at its peers.
     fn begin_output(&mut self) {
         for (p, out) in self.links.iter().zip(self.output.links.iter_mut()) {
             out.frames.clear();
-            out.dest = p.peer;
+            fill_dests(&p.peers, out);
         }
     }
 
@@ -439,6 +539,114 @@ mod tests {
             assert_eq!(out.link(LinkKind::Gcs).dest(), stranger);
             assert_eq!(out.link(LinkKind::Api).dest(), SocketAddr::from(API_REMOTE));
         }
+    }
+
+    /// `msg` from `sysid`/`compid` as one datagram, MAVLink 2 or 1.
+    fn datagram_from(sysid: u8, compid: u8, msg: &MavMessage, v1: bool) -> Vec<u8> {
+        let mut v = Vec::new();
+        let header = MavHeader {
+            system_id: sysid.into(),
+            component_id: compid,
+            sequence: 0,
+        };
+        let r = if v1 {
+            mavlink::write_v1_msg(&mut v, header, msg)
+        } else {
+            mavlink::write_v2_msg(&mut v, header, msg)
+        };
+        r.unwrap_or_else(|e| panic!("{e}"));
+        v
+    }
+
+    fn gcs_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    /// Issue 13, item 1: no single frame from a new source takes the telemetry away from a
+    /// ground station still speaking; junk never becomes a peer; a stranger that does qualify is
+    /// served beside the ground station and expires when it falls silent.
+    #[test]
+    fn a_stray_sender_cannot_take_the_telemetry_from_a_ground_station_still_speaking() {
+        let mut st = station();
+        st.tick();
+        let gcs = SocketAddr::from(CLIENT);
+        st.on_datagram(LinkKind::Gcs, &datagram(&gcs_heartbeat()), gcs);
+        let attacker = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+        let quad = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            ..match gcs_heartbeat() {
+                MavMessage::HEARTBEAT(h) => h,
+                _ => unreachable!(),
+            }
+        });
+        let to_other = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 42,
+            target_component: 1,
+        });
+        let junk: Vec<(u16, Vec<u8>)> = vec![
+            // MAVLink 1, even a GCS heartbeat.
+            (50_001, datagram_from(255, 190, &gcs_heartbeat(), true)),
+            // Spoofing our own system id.
+            (50_002, datagram_from(1, 190, &gcs_heartbeat(), false)),
+            // A broadcast from a non-GCS component.
+            (50_003, datagram_from(42, 1, &quad, false)),
+            // Addressed to another system.
+            (50_004, datagram_from(255, 190, &to_other, false)),
+            // Unknown incompatibility flag.
+            (50_005, {
+                let mut d = datagram(&gcs_heartbeat());
+                d[2] = 0x02;
+                d
+            }),
+            // A garbage signature is accepted as signed-but-unverified only without a key;
+            // it is still a well-formed frame, so it is tested in the signing test.
+        ];
+        for (port, d) in &junk {
+            st.on_datagram(LinkKind::Gcs, d, attacker(*port));
+            for _ in 0..10 {
+                let out = st.tick();
+                assert_eq!(
+                    out.link(LinkKind::Gcs).dest(),
+                    gcs,
+                    "after the frame from {port}"
+                );
+            }
+        }
+        assert!(
+            st.peers(LinkKind::Gcs).all(|a| a.port() < 50_000),
+            "{:?}",
+            st.peers(LinkKind::Gcs).collect::<Vec<_>>()
+        );
+        // A qualifying stranger is served too, but the ground station keeps its telemetry.
+        let stranger = attacker(50_100);
+        st.on_datagram(LinkKind::Gcs, &datagram(&gcs_heartbeat()), stranger);
+        let out = st.tick();
+        let dests = out.link(LinkKind::Gcs).dests().to_vec();
+        assert!(
+            dests.contains(&gcs) && dests.contains(&stranger),
+            "{dests:?}"
+        );
+        // The ground station keeps speaking at 1 Hz; the stranger falls silent and expires,
+        // and so does the configured remote that never spoke.
+        for k in 0..8_000 {
+            if k % 1_000 == 0 {
+                st.on_datagram(LinkKind::Gcs, &datagram(&gcs_heartbeat()), gcs);
+            }
+            st.tick();
+        }
+        assert_eq!(st.peers(LinkKind::Gcs).collect::<Vec<_>>(), [gcs]);
+        assert_eq!(
+            st.peers(LinkKind::Api).collect::<Vec<_>>(),
+            [SocketAddr::from(API_REMOTE)],
+            "the configured remote stays while nobody else speaks"
+        );
     }
 
     #[test]
