@@ -28,8 +28,8 @@ connection:
   link sends there). If QGroundControl already holds 14550, use the vehicle's API link instead:
   --connect udpin:127.0.0.1:14540 (if no MAVSDK app holds it). Last resort: speak first to one of
   the vehicle's own ports, --connect udpout:127.0.0.1:18570 (GCS link; instance i: 18570+i) or
-  udpout:127.0.0.1:14580 (API link); but, as PX4 does, the vehicle then answers and streams that
-  link to whoever spoke last, so the client that was listening on it stops hearing the vehicle.
+  udpout:127.0.0.1:14580 (API link); the vehicle then serves this script as one more peer of
+  that link, beside the client already listening there (for 5 s after the script's last frame).
   With several instances sending to 14550, pick one with --sysid.
 
 exit status: 0 done; 1 no answer / error; 2 the vehicle refused (it echoed another value, or its

@@ -278,6 +278,18 @@ fn id_table() -> &'static [MsgInfo] {
     })
 }
 
+/// MAVLink 1 payload length per message id (0..=255), 0 if unknown.
+fn v1_lengths() -> &'static [u8; 256] {
+    static TABLE: std::sync::OnceLock<[u8; 256]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = [0u8; 256];
+        for (id, len) in t.iter_mut().enumerate() {
+            *len = id_table()[id].v1_len;
+        }
+        t
+    })
+}
+
 /// The table entry of a known message id.
 fn msg_info(id: u32) -> Option<MsgInfo> {
     let info = *id_table().get(id as usize)?;
@@ -305,6 +317,7 @@ pub fn decode_datagram_counted(
     let mut work_left = datagram.len() * SCAN_WORK_PER_BYTE + 300;
     let mut frames = 0usize;
     let mut i = 0usize;
+    let v1_lens = v1_lengths();
     while i < datagram.len() {
         let Some(off) = datagram[i..]
             .iter()
@@ -316,6 +329,23 @@ pub fn decode_datagram_counted(
         counts.garbage_bytes += off as u64;
         i += off;
         let rest = &datagram[i..];
+        // The cheapest refusals first, inline: runs of start bytes cost a few nanoseconds each.
+        if rest.len() >= V2_HEADER {
+            if rest[0] == STX_V2 && rest[2] & !IFLAG_SIGNED != 0 {
+                counts.count(Reject::IncompatFlags);
+                i += 1;
+                continue;
+            }
+            if rest[0] == STX_V1 && rest[1] != v1_lens[usize::from(rest[5])] {
+                counts.count(if v1_lens[usize::from(rest[5])] == 0 {
+                    Reject::UnknownId
+                } else {
+                    Reject::BadLength
+                });
+                i += 1;
+                continue;
+            }
+        }
         match check_candidate(rest) {
             Err(reason) => {
                 counts.count(reason);
