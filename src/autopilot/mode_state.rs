@@ -12,14 +12,19 @@ use super::events::{AutopilotEvent, EventQueue};
 use super::mission_exec::{MissionSetpoint, SetpointKind};
 use super::mode::FlightMode;
 
-/// Return's phases: climb to RTL_RETURN_ALT, fly home, land.
+/// Return's phases (`autopilot::rtl` chooses where and how): climb to the return altitude,
+/// fly to the destination along the planned path, come down to RTL_DESCEND_ALT and wait
+/// RTL_LAND_DELAY, land.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReturnPhase {
     /// Climbing (or holding the height if above the return altitude).
     Climb,
-    /// Flying home at the return altitude.
+    /// Flying to the destination at the return altitude.
     Cruise,
-    /// Descending at home and landing.
+    /// Coming down to RTL_DESCEND_ALT over the destination (or its approach) and waiting
+    /// RTL_LAND_DELAY there.
+    Loiter,
+    /// Descending at the destination and landing.
     Descend,
 }
 
@@ -44,11 +49,27 @@ pub struct MissionModeState {
     pub setpoint: Option<MissionSetpoint>,
 }
 
+/// The stick modes flown on the attitude law (their state is the commander's
+/// `super::manual::AttitudeModeState`, reset on entry).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StickMode {
+    /// ALTCTL.
+    Altitude,
+    /// STABILIZED.
+    Stabilized,
+    /// MANUAL (flown as Stabilized).
+    Manual,
+    /// ACRO.
+    Acro,
+}
+
 /// A flight mode and the data it carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ModeState {
-    /// POSCTL: hold the current position (no sticks).
+    /// POSCTL: the sticks move the reference; centred, it holds.
     Position,
+    /// Altitude, Stabilized, Manual, Acro: the sticks fly the attitude law.
+    Stick(StickMode),
     /// AUTO.LOITER.
     Hold,
     /// AUTO.TAKEOFF.
@@ -85,6 +106,10 @@ impl ModeState {
     pub fn mode(&self) -> FlightMode {
         match self {
             ModeState::Position => FlightMode::Position,
+            ModeState::Stick(StickMode::Altitude) => FlightMode::Altitude,
+            ModeState::Stick(StickMode::Stabilized) => FlightMode::Stabilized,
+            ModeState::Stick(StickMode::Manual) => FlightMode::Manual,
+            ModeState::Stick(StickMode::Acro) => FlightMode::Acro,
             ModeState::Hold => FlightMode::Hold,
             ModeState::Takeoff(_) => FlightMode::Takeoff,
             ModeState::Land => FlightMode::Land,
