@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 
 from conftest import TOOLS, MavClient, Sitl, mavlink, sitl_binary, wall_s
 
@@ -40,7 +41,8 @@ def test_signing_pymavlink_flies_with_the_key_and_unsigned_commands_are_refused(
     key_file = tmp_path / "signing.key"
     key_file.write_bytes(KEY)
     start_ts = int((time.time() - 1_420_070_400) * 1e5)
-    sitl = Sitl(tmp_path, "signing", extra_args=["--signing-key", str(key_file)]).start()
+    # Real time: a signing pymavlink client (SHA-256 in Python per frame) keeps up with the streams.
+    sitl = Sitl(tmp_path, "signing", speed=1, extra_args=["--signing-key", str(key_file)]).start()
     unsigned = MavClient(sitl.api_port)
     signed = signed_client(sitl.gcs_port)
     try:
@@ -59,8 +61,9 @@ def test_signing_pymavlink_flies_with_the_key_and_unsigned_commands_are_refused(
         assert abs(value.param_value - 7.25) > 1e-3, "the unsigned PARAM_SET was applied"
         assert not armed(signed.wait_heartbeat(5)), "the unsigned ARM was obeyed"
         # A frame signed with another key is refused too.
-        other = MavClient(sitl.api_port, source_system=254)
-        other.conn.setup_signing(bytes(32 * [0x55]), sign_outgoing=True)
+        other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sitl.api_local_port}", source_system=254,
+                                           source_component=190, dialect="common")
+        other.setup_signing(bytes(32 * [0x55]), sign_outgoing=True)
         other.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
         time.sleep(0.5)
         assert not armed(signed.wait_heartbeat(5))
@@ -95,7 +98,7 @@ def test_signing_pymavlink_flies_with_the_key_and_unsigned_commands_are_refused(
 
 
 def test_setup_signing_from_a_gcs_turns_signing_on(tmp_path):
-    sitl = Sitl(tmp_path, "setup_signing").start()
+    sitl = Sitl(tmp_path, "setup_signing", speed=1).start()
     gcs = MavClient(sitl.gcs_port)
     try:
         gcs.wait_heartbeat(10)
