@@ -140,10 +140,10 @@ def test_a_full_disk_sends_statustext_critical_and_the_tlog_stays_whole(tmp_path
     script = (f'mount -t tmpfs -o size=64k tmpfs "{mnt}" || exit 9; '
               f'"$0" "$@"; code=$?; cp "{mnt}/t.tlog" "{out}"; exit $code')
     sitl.args = ["unshare", "-rm", "sh", "-c", script, *sitl.args]
-    sitl.start()
+    # Listening before the start: the disk fills within the first second.
     gcs = MavClient(sitl.gcs_port)
+    sitl.start()
     try:
-        gcs.wait_heartbeat(10)
         text = gcs.recv("STATUSTEXT", wall_s(40, 30), lambda m: "tlog write failed" in m.text,
                         "STATUSTEXT about the tlog")
         assert text.severity == mavlink.MAV_SEVERITY_CRITICAL
