@@ -40,6 +40,9 @@ pub struct VehicleConfig {
     /// Unix time (us) at vehicle time 0 (SYSTEM_TIME and the tlog stamps are this plus vehicle
     /// time); 0: unknown.
     pub unix_start_us: u64,
+    /// The MAVLink signing key file (`--signing-key`), written back with the latest timestamp at
+    /// exit and when a SETUP_SIGNING changes the key; None: a SETUP_SIGNING key lasts until exit.
+    pub signing_key: Option<PathBuf>,
 }
 
 impl VehicleConfig {
@@ -58,6 +61,7 @@ impl VehicleConfig {
             api_remote: lo(API_REMOTE_PORT + i.min(9)),
             tlogs: Vec::new(),
             unix_start_us: 0,
+            signing_key: None,
         }
     }
 }

@@ -162,7 +162,8 @@ impl Wire {
         for f in out.rx_frames() {
             self.tlog.write(stamp_us, f);
         }
-        let dest = out.dest();
+        // Every peer of the link gets every datagram (link::peers).
+        let dest = out.dests();
         for f in out.tx_frames() {
             if self.pack.len() + f.len() > MAX_DATAGRAM || self.packed == MAX_PACKED {
                 self.flush_pack(dest, stamp_us);
@@ -174,12 +175,16 @@ impl Wire {
         self.flush_pack(dest, stamp_us);
     }
 
-    fn flush_pack(&mut self, dest: SocketAddr, stamp_us: u64) {
+    fn flush_pack(&mut self, dests: &[SocketAddr], stamp_us: u64) {
         if self.packed == 0 {
             return;
         }
         let n = self.packed as u64;
-        if self.socket.send_to(&self.pack, dest).is_ok() {
+        let mut reached = false;
+        for dest in dests {
+            reached |= self.socket.send_to(&self.pack, dest).is_ok();
+        }
+        if reached {
             self.sent += n;
             for i in 0..self.packed {
                 let start = usize::from(self.offsets[i]);
@@ -231,6 +236,7 @@ impl Slot {
         let stamp = self.stamp_us();
         let out = self.station.tick();
         Self::transmit(&mut self.wires, out, stamp);
+        self.harden_checks(stamp);
         for w in self.wires.iter_mut() {
             if w.pending && w.budget == 0 {
                 w.budget_stops += 1;
@@ -244,6 +250,27 @@ impl Slot {
         let kind = self.wires[link].kind;
         let out = self.station.on_datagram(kind, datagram, from);
         Self::transmit(&mut self.wires, out, stamp);
+    }
+
+    /// A tlog that stopped is told to every peer (STATUSTEXT CRITICAL); a key set by
+    /// SETUP_SIGNING is written to the key file.
+    fn harden_checks(&mut self, stamp: u64) {
+        for k in 0..self.wires.len() {
+            if let Some(e) = self.wires[k].tlog.take_failure() {
+                let text = format!(
+                    "{} tlog write failed, logging stopped: {e}",
+                    link_name(self.wires[k].kind)
+                );
+                tracing::error!("vehicle {}: {text}", self.index);
+                let out = self
+                    .station
+                    .announce(crate::autopilot::Severity::Critical, &text);
+                Self::transmit(&mut self.wires, out, stamp);
+            }
+        }
+        if self.station.take_key_change() {
+            super::live::save_signing_key(self.config.signing_key.as_deref(), &self.station);
+        }
     }
 
     /// Read `link` until `WouldBlock` or its budget runs out.
@@ -537,6 +564,13 @@ impl Group {
                             "{}",
                             stats_line(&self.report(s, wall0, vt0), opts.speed, fleet)
                         );
+                        for kind in [LinkKind::Gcs, LinkKind::Api] {
+                            tracing::info!(
+                                "stats: {} link: {}",
+                                link_name(kind),
+                                s.station.link(kind).guard().stats().summary()
+                            );
+                        }
                     }
                 }
             }
@@ -577,6 +611,7 @@ impl Group {
             .map(|s| self.report(s, wall0, vt0))
             .collect();
         for s in self.slots.iter_mut() {
+            super::live::save_signing_key(s.config.signing_key.as_deref(), &s.station);
             for w in s.wires.iter_mut() {
                 let name = link_name(w.kind);
                 if let Err(e) = w.tlog.finish(name) {
@@ -594,6 +629,10 @@ impl Group {
                     st.rx_frames,
                     w.sent,
                     w.dropped
+                );
+                tracing::info!(
+                    "{who}{name} link: {}",
+                    s.station.link(w.kind).guard().stats().summary()
                 );
             }
         }

@@ -1,6 +1,6 @@
 //! Runners: headless batch runs ([`batch`]) and the real-time vehicle: [`station`] (one vehicle
 //! and its links, sans-IO), [`live`] (the command line, identities and tlogs), [`fleet`] (the tick threads: sockets, pacing, receive budget), [`wait`] (a thread's one timer and its sockets), [`vehicle`] (the simulation
-//! and autopilot stepped together).
+//! and autopilot stepped together), [`tlog_writer`] (the tlog on its own thread).
 pub mod batch;
 pub mod config;
 pub mod fleet;
@@ -8,6 +8,7 @@ pub mod live;
 pub mod logs;
 pub mod mission_batch;
 pub mod station;
+pub mod tlog_writer;
 pub mod vehicle;
 pub mod wait;
 
