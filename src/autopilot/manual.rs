@@ -167,6 +167,8 @@ pub struct ManualConfig {
     pub tilt_max_rad: f64,
     /// MPC_MAN_Y_MAX (rad/s).
     pub yaw_max_radps: f64,
+    /// MC_YAWRATE_MAX (rad/s): the attitude-level modes' heading rate limit.
+    pub att_yaw_max_radps: f64,
     /// MPC_VEL_MANUAL (m/s).
     pub vel_manual_mps: f64,
     /// MPC_Z_VEL_MAX_UP (m/s).
@@ -208,6 +210,7 @@ impl ManualConfig {
             yaw_expo: p.f(Param::MpcYawExpo),
             tilt_max_rad: p.f(Param::MpcManTiltMax).to_radians(),
             yaw_max_radps: p.f(Param::MpcManYMax).to_radians(),
+            att_yaw_max_radps: p.f(Param::McYawrateMax).to_radians(),
             vel_manual_mps: p.f(Param::MpcVelManual),
             climb_max_mps: p.f(Param::MpcZVelMaxUp),
             descent_max_mps: p.f(Param::MpcZVelMaxDn),
@@ -450,7 +453,8 @@ impl AttitudeModeState {
                 AttitudeTarget::body_rates(rates, thrust * full_n)
             }
             AttitudeMode::Stabilized => {
-                let yaw_rate = -s.yaw.clamp(-1.0, 1.0) * c.yaw_max_radps;
+                let yaw_rate = (-s.yaw.clamp(-1.0, 1.0) * c.yaw_max_radps)
+                    .clamp(-c.att_yaw_max_radps, c.att_yaw_max_radps);
                 let (phi, theta) = self.tilt(s.roll, s.pitch, c.tilt_max_rad);
                 let thrust = c.stabilized_thrust(s);
                 self.climb_sp_mps = descent_intent(thrust, c.thr_hover);
@@ -482,7 +486,9 @@ impl AttitudeModeState {
                 let tilt_cos = (phi.cos() * theta.cos()).max(0.3);
                 let thrust_n =
                     (v.hover_thrust_n * (1.0 + a / g) / tilt_cos).clamp(0.0, c.thr_max * full_n);
-                let yaw_rate = c.yaw_rate(s);
+                let yaw_rate = c
+                    .yaw_rate(s)
+                    .clamp(-c.att_yaw_max_radps, c.att_yaw_max_radps);
                 self.heading_target(phi, theta, yaw_rate, thrust_n, dt_s)
             }
         }
@@ -873,7 +879,7 @@ mod tests {
         assert!((theta - 1.0 / n * c.tilt_max_rad).abs() < 1e-9, "{theta}");
         assert!(psi.abs() < 1e-9);
         assert_eq!(t.thrust_n, Some(10.0), "centre throttle: hover");
-        // The yaw stick moves the heading setpoint at MPC_MAN_Y_MAX, clockwise.
+        // The yaw stick moves the heading setpoint at MPC_MAN_Y_MAX, clockwise ...
         let yaw = Sticks {
             yaw: 1.0,
             ..Sticks::CENTRED
@@ -882,9 +888,10 @@ mod tests {
         for _ in 0..99 {
             t = st.target(AttitudeMode::Stabilized, &yaw, &c, &input(5.0, 0.0), 0.001);
         }
+        // ... limited to MC_YAWRATE_MAX.
         let psi = t.attitude.map(|q| q.euler_angles().2).unwrap_or(9.0);
-        assert!((psi + 0.1 * c.yaw_max_radps).abs() < 1e-9, "{psi}");
-        assert_eq!(t.body_rates_radps[2], Some(-c.yaw_max_radps));
+        assert!((psi + 0.1 * c.att_yaw_max_radps).abs() < 1e-9, "{psi}");
+        assert_eq!(t.body_rates_radps[2], Some(-c.att_yaw_max_radps));
         // Acro: full sticks are MC_ACRO_*_MAX; FLU signs.
         let a = Sticks {
             pitch: 1.0,

@@ -357,8 +357,8 @@ param_table! {
     MpcYawMode => "MPC_YAW_MODE", Int, 0, 0, 4, "", false, "Heading in missions", long_description = "0 towards the waypoint, 1 towards home, 2 away from home, 3 along the trajectory, 4 towards the waypoint, yaw first.", stored_only = true;
     MpcPosMode => "MPC_POS_MODE", Int, 4, 0, 4, "", false, "Position mode stick mapping: 0 direct velocity, 3 smoothed velocity, 4 acceleration based", stored_only = true;
     MpcVelManual => "MPC_VEL_MANUAL", Real, 10.0, 3.0, 20.0, "m/s", false, "Largest horizontal speed in Position mode";
-    MpcAccHorMax => "MPC_ACC_HOR_MAX", Real, 5.0, 2.0, 15.0, "m/s^2", false, "Largest horizontal acceleration in Position mode", stored_only = true;
-    MpcJerkMax => "MPC_JERK_MAX", Real, 8.0, 0.5, 500.0, "m/s^3", false, "Largest jerk in Position mode", stored_only = true;
+    MpcAccHorMax => "MPC_ACC_HOR_MAX", Real, 5.0, 2.0, 15.0, "m/s^2", false, "Largest horizontal acceleration in Position mode";
+    MpcJerkMax => "MPC_JERK_MAX", Real, 8.0, 0.5, 500.0, "m/s^3", false, "Largest jerk in Position mode";
     MpcHoldMaxXy => "MPC_HOLD_MAX_XY", Real, 0.8, 0.0, 3.0, "m/s", false, "Below this stick speed the position is held", stored_only = true;
     MpcManTiltMax => "MPC_MAN_TILT_MAX", Real, 35.0, 1.0, 70.0, "deg", false, "Tilt at full stick in Stabilized and Altitude";
     MpcManYMax => "MPC_MAN_Y_MAX", Real, 150.0, 0.0, 400.0, "deg/s", false, "Yaw rate at full stick";
@@ -373,6 +373,7 @@ param_table! {
     MpcZManExpo => "MPC_Z_MAN_EXPO", Real, 0.6, 0.0, 1.0, "", false, "Expo of the throttle stick (climb rate) in Position and Altitude";
     MpcYawExpo => "MPC_YAW_EXPO", Real, 0.6, 0.0, 1.0, "", false, "Expo of the yaw stick in Position and Altitude";
     MpcThrMax => "MPC_THR_MAX", Real, 1.0, 0.0, 1.0, "norm", false, "Largest collective thrust (full throttle in Stabilized and Acro)";
+    McYawrateMax => "MC_YAWRATE_MAX", Real, 60.0, 5.0, 1800.0, "deg/s", false, "Largest heading rate of the attitude-level modes (offboard attitude, Altitude, Stabilized): PX4's default is 200; the att-smc law tumbles above about 100 deg/s with 15 deg of roll (measured), so 60 here";
     McAcroExpo => "MC_ACRO_EXPO", Real, 0.69, 0.0, 1.0, "", false, "Acro: expo of the roll and pitch sticks";
     McAcroExpoY => "MC_ACRO_EXPO_Y", Real, 0.69, 0.0, 1.0, "", false, "Acro: expo of the yaw stick";
     ManDeadzone => "MAN_DEADZONE", Real, 0.1, 0.0, 1.0, "", false, "Stick deadzone in Altitude and Position (PX4 1.15 and later; this vehicle acts on MPC_HOLD_DZ)", stored_only = true;

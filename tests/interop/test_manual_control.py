@@ -62,24 +62,47 @@ class Gamepad:
             self._thread = None
 
 
+# Streams these tests do not read, turned off so that pymavlink keeps up at the speed factor.
+UNREAD = (31, 33, 105, 331, 83, 85, 36, 250, 251, 231, 26, 29, 24, 74, 141, 230)
+
+
+def quiet(client: MavClient) -> None:
+    for mid in UNREAD:
+        client.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1, 0, 0, 0, 0, 0)
+    client.recv("COMMAND_ACK", 5, lambda m: m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, "interval ACK")
+
+
 @pytest.fixture
 def links(sitl):
     """The gamepad's link (GCS port, QGC's role) and the link commands and telemetry use (API port)."""
     gcs = MavClient(sitl.gcs_port)
-    api = MavClient(sitl.api_port)
+    api = MavClient(sitl.api_port, source_system=254)
     pad = Gamepad(gcs)
     # Wait for both links to be up (the vehicle sends to both from the start).
     gcs.wait_heartbeat(10)
     api.wait_heartbeat(10)
+    quiet(gcs)
+    quiet(api)
+    time.sleep(0.2)
     yield pad, api
     pad.stop()
     gcs.close()
     api.close()
 
 
+def command(api: MavClient, cmd: int, params):
+    """COMMAND_LONG as MAVSDK sends it: resent after 1 s without an ACK, 3 times."""
+    for attempt in range(4):
+        try:
+            return api.command_long(cmd, params, target=(1, 1), timeout_s=1.0)
+        except AssertionError:
+            if attempt == 3:
+                raise
+
+
 def set_mode(api: MavClient, custom_mode: int):
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    return api.command_long(mavlink.MAV_CMD_DO_SET_MODE, (1, main, sub), target=(1, 1))
+    return command(api, mavlink.MAV_CMD_DO_SET_MODE, (1, main, sub))
 
 
 def wait_mode(api: MavClient, custom_mode: int, timeout_s: float):
@@ -87,11 +110,22 @@ def wait_mode(api: MavClient, custom_mode: int, timeout_s: float):
 
 
 def arm(api: MavClient) -> None:
-    ack = api.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), target=(1, 1))
+    ack = command(api, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,))
     assert ack.result == ACCEPTED, f"arm: {ack.result} {api.statustexts[-3:]}"
 
 
+def drain(client: MavClient) -> None:
+    """Drop what the socket buffered, keeping the texts (the next message read is current)."""
+    for _ in range(20000):  # bounded
+        m = client.conn.recv_match(blocking=False)
+        if m is None:
+            break
+        if m.get_type() == "STATUSTEXT":
+            client.statustexts.append(m.text)
+
+
 def local(api: MavClient):
+    drain(api)
     return api.recv("LOCAL_POSITION_NED", 5)
 
 
@@ -102,10 +136,11 @@ def climb_to(pad: Gamepad, api: MavClient, height_m: float, timeout_vehicle_s: f
 
 
 def vehicle_sleep(api: MavClient, sitl, seconds: float) -> None:
-    """Let `seconds` of vehicle time pass (reading telemetry, so texts are collected)."""
-    end = time.monotonic() + seconds / sitl.speed
-    while time.monotonic() < end:
-        api.recv("LOCAL_POSITION_NED", 5)
+    """Let `seconds` of vehicle time pass, by the vehicle's clock (a loaded machine runs it slower
+    than the speed factor says); the gamepad thread keeps streaming."""
+    t0 = local(api).time_boot_ms
+    api.recv("LOCAL_POSITION_NED", wall_s(seconds), lambda m: m.time_boot_ms >= t0 + seconds * 1000,
+             f"{seconds} s of vehicle time")
 
 
 def test_stick_modes_need_manual_control_then_arm_with_it(sitl, links):
@@ -116,7 +151,8 @@ def test_stick_modes_need_manual_control_then_arm_with_it(sitl, links):
     assert any("no manual control" in t for t in api.statustexts), api.statustexts[-3:]
     pad.start()
     api.recv("STATUSTEXT", wall_s(5), lambda m: "Manual control regained" in m.text, "Manual control regained")
-    for mode in (PX4_STABILIZED, PX4_ALTCTL, PX4_POSCTL):
+    # (Not the last refused one first: a repeat within 3 s is a resend, answered as before.)
+    for mode in (PX4_ALTCTL, PX4_STABILIZED, PX4_POSCTL):
         ack = set_mode(api, mode)
         assert ack.result == ACCEPTED, f"0x{mode:08x} with sticks: {ack.result} {api.statustexts[-3:]}"
         hb = wait_mode(api, mode, 5)
@@ -141,8 +177,8 @@ def test_position_mode_gamepad_session_flies_forward_and_holds(sitl, links):
     vehicle_sleep(api, sitl, 1.0)
     assert -local(api).z < 0.1
     climb_to(pad, api, 5.0)
-    # Centre: the altitude is held.
-    vehicle_sleep(api, sitl, 3.0)
+    # Centre: the vehicle brakes (within about 2.5 m) and holds the altitude.
+    vehicle_sleep(api, sitl, 6.0)
     z0 = -local(api).z
     vehicle_sleep(api, sitl, 2.0)
     assert abs(-local(api).z - z0) < 0.3, "Position holds the altitude at centre throttle"
@@ -156,16 +192,19 @@ def test_position_mode_gamepad_session_flies_forward_and_holds(sitl, links):
     assert p.x > 5.0 and abs(-p.z - z0) < 0.5, (p.x, p.z)
     # Centre: brake and hold the position.
     pad.sticks = (0.0, 0.0, 0.5, 0.0)
-    vehicle_sleep(api, sitl, 4.0)
+    vehicle_sleep(api, sitl, 6.0)
     a = local(api)
     vehicle_sleep(api, sitl, 2.0)
     b = local(api)
     assert math.hypot(b.vx, b.vy) < 0.2 and math.hypot(b.x - a.x, b.y - a.y) < 0.3, (a.x, b.x)
     # Yaw right: heading turns clockwise.
+    drain(api)
     h0 = api.recv("ATTITUDE", 5).yaw
     pad.sticks = (0.0, 0.0, 0.5, 0.5)
     vehicle_sleep(api, sitl, 1.0)
     pad.sticks = (0.0, 0.0, 0.5, 0.0)
+    vehicle_sleep(api, sitl, 3.0)  # the heading reference's smoothing
+    drain(api)
     h1 = api.recv("ATTITUDE", 5).yaw
     assert math.remainder(h1 - h0, 2 * math.pi) > 0.3, (h0, h1)
     # Throttle down: descend, land, disarm (COM_DISARM_LAND).
@@ -239,6 +278,7 @@ def test_rc_loss_is_ignored_in_an_excepted_mode(sitl, links):
     pad.stop()
     api.recv("STATUSTEXT", wall_s(3), lambda m: m.text == "Manual control lost", "Manual control lost")
     vehicle_sleep(api, sitl, 8.0)
+    drain(api)
     hb = api.recv("HEARTBEAT", 5)
     assert hb.custom_mode == PX4_HOLD, f"still Hold: 0x{hb.custom_mode:08x} {api.statustexts[-4:]}"
     assert not any("Failsafe" in t for t in api.statustexts), api.statustexts[-4:]

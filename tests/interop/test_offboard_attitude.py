@@ -20,6 +20,16 @@ PX4_HOLD = (4 << 16) | (3 << 24)
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 
 
+def command(client: MavClient, cmd: int, params):
+    """COMMAND_LONG as MAVSDK sends it: resent after 1 s without an ACK, 3 times."""
+    for attempt in range(4):
+        try:
+            return client.command_long(cmd, params, target=(1, 1), timeout_s=1.0)
+        except AssertionError:
+            if attempt == 3:
+                raise
+
+
 def newest(client: MavClient, mtype: str, timeout_s: float = 5.0, cond=lambda m: True, what=None):
     """The newest `mtype` (the socket buffers while another client runs), then the first matching one."""
     for _ in range(20000):  # bounded drain
@@ -149,13 +159,15 @@ def test_pymavlink_attitude_type_mask_and_stream_loss(sitl):
         api.wait_heartbeat(10)
         gcs.wait_heartbeat(10)
         # Offboard is refused without a stream, taken with an attitude stream.
-        ack = api.command_long(mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
+        ack = command(api, mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
         assert ack.result != ACCEPTED
         stream.start()
         time.sleep(0.2)
-        ack = api.command_long(mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
+        # (Not the refused request again first: a repeat within 3 s is a resend, answered as before.)
+        ack = command(api, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,))
+        assert ack.result == ACCEPTED
+        ack = command(api, mavlink.MAV_CMD_DO_SET_MODE, (1, 6, 0))
         assert ack.result == ACCEPTED, ack.result
-        ack = api.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,))
         assert ack.result == ACCEPTED
         # Climb: bits 0-2 (rates ignored), thrust 0.7.
         stream.setpoint = (7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.7)

@@ -85,7 +85,14 @@ impl Autopilot {
             },
             acc_up_mps2: params.f(Param::MpcAccUpMax),
             acc_down_mps2: params.f(Param::MpcAccDownMax),
-            jerk_mps3: params.f(Param::MpcJerkAuto),
+            // Position mode: MPC_JERK_MAX, doubled because the generator's jerk bound is for a full
+            // acceleration reversal and a stick released is a step of half that
+            // (`commander/manual_flight.rs`).
+            jerk_mps3: if position_mode {
+                2.0 * params.f(Param::MpcJerkMax)
+            } else {
+                params.f(Param::MpcJerkAuto)
+            },
             yaw_rate_radps: if position_mode {
                 params.f(Param::MpcManYMax).to_radians()
             } else {
@@ -183,7 +190,7 @@ impl Autopilot {
                         Some((Severity::Warning, "Offboard setpoints lost: Hold")),
                     );
                 } else {
-                    attitude = self.offboard_attitude_target(view);
+                    attitude = self.offboard_attitude_target(view, params, dt_s);
                 }
             }
             ModeState::Mission(m) => {

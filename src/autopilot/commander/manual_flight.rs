@@ -4,7 +4,7 @@
 //! attitude targets of Altitude, Stabilized, Manual, Acro and offboard attitude. The logic is in
 //! [`crate::autopilot::manual`] and [`crate::autopilot::offboard`]; this file applies it.
 
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{Autopilot, VehicleView};
 use crate::autopilot::command::{AttitudeSetpoint, CommandOutcome};
@@ -15,8 +15,9 @@ use crate::autopilot::manual::{
 };
 use crate::autopilot::mode::FlightMode;
 use crate::autopilot::mode_state::{Entry, ModeState, StickMode};
-use crate::autopilot::params::ParamTable;
+use crate::autopilot::params::{Param, ParamTable};
 use crate::control::AttitudeTarget;
+use crate::control::reference::wrap_pi;
 
 /// Position mode holds the altitude with this climb rate per metre of error (1/s) while the
 /// horizontal sticks move it.
@@ -163,7 +164,13 @@ impl Autopilot {
         let d = position_demand(&s, &cfg, r.yaw_rad);
         if d.vel_xy_mps.is_none() && d.climb_mps.is_none() {
             if self.refgen.position_target().is_none() {
-                self.refgen.brake();
+                // Stop where the reference itself (not its carrot, which runs ahead of it by the
+                // smoothing lag) can stop.
+                let l = self.refgen.limits();
+                let a = l.acc_xy_mps2.min(l.acc_up_mps2).min(l.acc_down_mps2);
+                let v = r.vel_mps;
+                self.refgen
+                    .set_position_target(r.pos_m + v * (v.norm() / (2.0 * a)));
             }
         } else {
             let climb = d.climb_mps.unwrap_or_else(|| {
@@ -216,12 +223,32 @@ impl Autopilot {
         t
     }
 
-    /// Offboard with an attitude-level setpoint in force: its target.
+    /// Offboard with an attitude-level setpoint in force: its target, the heading slewed to it at
+    /// no more than MC_YAWRATE_MAX (a heading step flown at once asks for more yaw moment than
+    /// the rotors have next to the tilt, as PX4 limits the yaw rate of its attitude loop).
     pub(super) fn offboard_attitude_target(
         &mut self,
         view: &VehicleView,
+        params: &ParamTable,
+        dt_s: f64,
     ) -> Option<AttitudeTarget> {
-        let t = self.offboard.attitude_target()?;
+        let mut t = self.offboard.attitude_target()?;
+        match t.attitude {
+            Some(q) => {
+                let (phi, theta, psi) = q.euler_angles();
+                let max = params.f(Param::McYawrateMax).to_radians() * dt_s.max(0.0);
+                let cur = self.offboard_yaw_sp_rad.unwrap_or(view.yaw_rad);
+                let e = wrap_pi(psi - cur);
+                let step = e.clamp(-max, max);
+                let yaw = wrap_pi(cur + step);
+                self.offboard_yaw_sp_rad = Some(yaw);
+                t.attitude = Some(UnitQuaternion::from_euler_angles(phi, theta, yaw));
+                if e.abs() > max && dt_s > 0.0 {
+                    t.body_rates_radps[2] = Some(step / dt_s);
+                }
+            }
+            None => self.offboard_yaw_sp_rad = None,
+        }
         // Descent intent for the land detector: thrust below hover.
         let below = t.thrust_n.is_some_and(|u| u < 0.9 * view.hover_thrust_n);
         self.attitude_climb_sp_mps = Some(if below { -1.0 } else { 0.0 });
@@ -238,6 +265,7 @@ impl Autopilot {
         }
         if !attitude_now {
             self.attitude_climb_sp_mps = None;
+            self.offboard_yaw_sp_rad = None;
         }
         self.attitude_level = attitude_now;
     }

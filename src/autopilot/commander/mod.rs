@@ -120,6 +120,8 @@ pub struct Autopilot {
     rc_failsafe: RcLossFailsafe,
     /// The attitude-level stick modes' state (heading setpoint, altitude held).
     stick_state: AttitudeModeState,
+    /// Offboard attitude: the heading slewed toward the setpoint's.
+    offboard_yaw_sp_rad: Option<f64>,
     /// Position mode: the altitude held while the horizontal sticks move the vehicle.
     position_z_hold_m: Option<f64>,
     /// The last airborne step drove the attitude law (the reference generator is stale).
@@ -154,6 +156,7 @@ impl Autopilot {
             rc_failsafe: RcLossFailsafe::new(),
             stick_state: AttitudeModeState::default(),
             position_z_hold_m: None,
+            offboard_yaw_sp_rad: None,
             attitude_level: false,
             attitude_climb_sp_mps: None,
         }

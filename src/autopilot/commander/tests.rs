@@ -741,3 +741,61 @@ fn resting_on_the_ground_at_the_setpoint_is_no_landing_until_a_setpoint_descends
     assert_eq!(s.ap.landed_state(), LandedState::OnGround);
     assert!(s.texts().contains(&"Landing detected"));
 }
+
+/// A gamepad session in Position mode, scripted: MANUAL_CONTROL every 20 ms.
+fn fly_sticks(s: &mut Script, seconds: f64, sticks: Sticks) {
+    for _ in 0..(seconds / 0.02).round() as usize {
+        assert_eq!(
+            s.cmd(VehicleCommand::ManualControl(sticks)),
+            CommandResult::Accepted
+        );
+        s.run(0.02);
+    }
+}
+
+#[test]
+fn position_mode_takes_off_on_the_climb_stick_holds_at_centre_and_flies_forward() {
+    let mut s = Script::new();
+    let centred = Sticks::CENTRED;
+    fly_sticks(&mut s, 0.1, centred);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Position)),
+        CommandResult::Accepted
+    );
+    arm(&mut s);
+    fly_sticks(&mut s, 1.0, centred);
+    assert!(!s.ap.airborne(), "centred throttle stays on the ground");
+    let up = Sticks {
+        throttle: 1.0,
+        ..centred
+    };
+    fly_sticks(&mut s, 4.0, up);
+    assert!(s.ap.airborne());
+    let z_up = s.view.pos_m.z;
+    assert!(z_up > 3.0, "climbed to {z_up}");
+    fly_sticks(&mut s, 6.0, centred);
+    let z0 = s.view.pos_m.z;
+    assert!(z0 - z_up < 2.5, "braked: {z_up} -> {z0}");
+    fly_sticks(&mut s, 2.0, centred);
+    assert!(
+        (s.view.pos_m.z - z0).abs() < 0.05,
+        "{z0} -> {}",
+        s.view.pos_m.z
+    );
+    let fwd = Sticks {
+        pitch: 1.0,
+        ..centred
+    };
+    fly_sticks(&mut s, 5.0, fwd);
+    assert!(
+        (s.view.vel_mps.x - 10.0).abs() < 0.1,
+        "{:?}",
+        s.view.vel_mps
+    );
+    assert!(
+        (s.view.pos_m.z - z0).abs() < 0.1,
+        "altitude held while moving"
+    );
+    fly_sticks(&mut s, 6.0, centred);
+    assert!(s.view.vel_mps.norm() < 0.01);
+}
