@@ -203,10 +203,11 @@ def test_unknown_commands_answered_unsupported(sitl, gcs):
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     # MAVLink FTP is served (the parameters as param.pck, component metadata), and the
-    # global-frame offboard setpoints are taken.
+    # global-frame and attitude offboard setpoints are taken; FLIGHT_TERMINATION is not.
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
 
 
 def test_land_and_auto_disarm(sitl, gcs):
