@@ -123,6 +123,15 @@ pub fn run_with(
         ..VehicleConfig::default()
     };
     let mut v = Vehicle::new(Some(&s), &config)?;
+    // `[nav]`: the vehicle's own estimator (it always runs) flown on, with its height reference
+    // (both range-checked by the scenario's validation).
+    if s.nav.source == crate::nav::NavSource::Estimated {
+        let _ = v.set_param(crate::autopilot::Param::SimNavSrc, 1.0);
+    }
+    let _ = v.set_param(
+        crate::autopilot::Param::Ekf2HgtRef,
+        f64::from(s.nav.hgt_ref),
+    );
     let n_items = plan.items.len();
     v.preload_plan(plan)
         .map_err(|e| err(&s, format!("{}: {e}", path.display())))?;
