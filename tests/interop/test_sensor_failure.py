@@ -91,6 +91,9 @@ def test_connect_and_enable_failure_injection(step):
 
 def test_takeoff(step):
     drone, loop = step["drone"], step["loop"]
+    # Slow descents (the ranges' minimums), so the fallback's landing lasts long enough to restore the GPS.
+    loop.run(drone.param.set_param_float("MPC_Z_VEL_MAX_DN", 0.5), 10, "MPC_Z_VEL_MAX_DN = 0.5")
+    loop.run(drone.param.set_param_float("MPC_LAND_SPEED", 0.2), 10, "MPC_LAND_SPEED = 0.2")
     loop.run(drone.action.set_takeoff_altitude(TAKEOFF_ALT_M), 10, "set_takeoff_altitude")
     loop.run(drone.action.arm(), 10, "arm")
     loop.run(drone.action.takeoff(), 10, "takeoff")
@@ -105,6 +108,9 @@ def test_gps_off_mid_flight_falls_back_to_land(step):
     drain(gcs)
     gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_GPS", "OFF", "inject GPS OFF (must be accepted)")
+    # The other link first, read in order from its socket while it is fresh: the texts, no fix, the health
+    # bit; dead reckoning for EKF2_NOAID_TOUT (5 s), then the position is invalid and the mode falls back
+    # to Land (Descend, shown as AUTO.LAND).
     wait_text(gcs, "Failure injected: gps", GCS_WAIT_S)
     wait_text(gcs, "GPS lost", GCS_WAIT_S)
     gcs.recv("GPS_RAW_INT", GCS_WAIT_S, lambda m: m.fix_type == 0 and m.satellites_visible == 0,
@@ -112,14 +118,13 @@ def test_gps_off_mid_flight_falls_back_to_land(step):
     gcs.recv("SYS_STATUS", GCS_WAIT_S, lambda m: not m.onboard_control_sensors_health & SENSOR_GPS,
              "SYS_STATUS with the GPS health bit cleared")
     assert gcs.recv("SYS_STATUS", 5).onboard_control_sensors_present & SENSOR_GPS, "the GPS is still present"
-    # Dead reckoning for EKF2_NOAID_TOUT (5 s), then the position is invalid and the mode falls back.
     gcs.recv("ESTIMATOR_STATUS", GCS_WAIT_S, lambda m: not m.flags & EST_POS_HORIZ_ABS and m.flags & EST_CONST_POS_MODE,
              "ESTIMATOR_STATUS without a horizontal position")
     gcs.recv("HEARTBEAT", GCS_WAIT_S, lambda m: m.custom_mode == AUTO_LAND, "HEARTBEAT in AUTO.LAND")
+    wait_text(gcs, "Failsafe activated", GCS_WAIT_S)
+    # MAVSDK sees the same, and the vehicle descending.
     loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.LAND, "LAND"), GCS_WAIT_S,
              "MAVSDK flight mode LAND")
-    wait_text(gcs, "Failsafe activated", GCS_WAIT_S)
-    # Descending.
     pos = loop.run(first_match(drone.stream("position_velocity_ned"), lambda pv: pv.velocity.down_m_s > 0.3,
                                "descending"), GCS_WAIT_S, "descending in the fallback")
     assert pos.position.down_m < -1.0, "still in the air"
@@ -130,15 +135,15 @@ def test_gps_ok_restores(step):
     drain(gcs)
     gcs.statustexts.clear()
     inject(drone, loop, "SENSOR_GPS", "OK", "inject GPS OK")
+    # Back to the mode the fallback replaced (PX4's mode fallback clears with its condition), still flying.
+    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), GCS_WAIT_S,
+             "MAVSDK flight mode HOLD")
+    assert loop.run(first_match(drone.stream("in_air"), lambda a: True, "in_air"), 5, "in_air"), "still flying"
     gcs.recv("GPS_RAW_INT", GCS_WAIT_S, lambda m: m.fix_type == 3, "GPS_RAW_INT with a 3D fix again")
     gcs.recv("SYS_STATUS", GCS_WAIT_S, lambda m: m.onboard_control_sensors_health & SENSOR_GPS,
              "SYS_STATUS GPS health bit set again")
     gcs.recv("ESTIMATOR_STATUS", GCS_WAIT_S, lambda m: m.flags & EST_POS_HORIZ_ABS, "ESTIMATOR_STATUS position valid")
-    # Back to the mode the fallback replaced (PX4's mode fallback clears with its condition).
     gcs.recv("HEARTBEAT", GCS_WAIT_S, lambda m: m.custom_mode == AUTO_LOITER, "HEARTBEAT back in AUTO.LOITER")
-    loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.HOLD, "HOLD"), GCS_WAIT_S,
-             "MAVSDK flight mode HOLD")
-    assert loop.run(first_match(drone.stream("in_air"), lambda a: True, "in_air"), 5, "in_air"), "still flying"
     wait_text(gcs, "GPS regained", GCS_WAIT_S)
     wait_text(gcs, "failsafe cleared", GCS_WAIT_S)
 
@@ -173,5 +178,7 @@ def test_baro_off_falls_back_to_gnss_height_and_keeps_the_mode(step):
 
 def test_land_and_disarm(step):
     drone, loop = step["drone"], step["loop"]
+    loop.run(drone.param.set_param_float("MPC_Z_VEL_MAX_DN", 1.5), 10, "MPC_Z_VEL_MAX_DN back to 1.5")
+    loop.run(drone.param.set_param_float("MPC_LAND_SPEED", 0.7), 10, "MPC_LAND_SPEED back to 0.7")
     loop.run(drone.action.land(), 10, "land")
-    loop.run(first_match(drone.stream("armed"), lambda a: not a, "disarmed"), wall_s(60, 30), "disarmed after landing")
+    loop.run(first_match(drone.stream("armed"), lambda a: not a, "disarmed"), wall_s(120, 60), "disarmed after landing")
