@@ -68,7 +68,8 @@ pub struct FleetOptions {
     pub gcs_shared: Option<SocketAddr>,
     /// Wall clock (Unix us) at vehicle time 0: tlog stamps are this plus vehicle time.
     pub unix_start_us: u64,
-    /// Run the tick threads under SCHED_FIFO at this priority (ignored at `--speed max`).
+    /// Run the tick threads under SCHED_FIFO at this priority (only at `--speed` 1 or below: a
+    /// faster run may keep its thread busy, which must not starve its own clients).
     pub realtime_priority: Option<i32>,
     /// When the process started (the first heartbeats' delay is logged from it).
     pub started: Instant,
@@ -161,7 +162,8 @@ impl Wire {
         for f in out.rx_frames() {
             self.tlog.write(stamp_us, f);
         }
-        let dest = out.dest();
+        // Every peer of the link gets every datagram (link::peers).
+        let dest = out.dests();
         for f in out.tx_frames() {
             if self.pack.len() + f.len() > MAX_DATAGRAM || self.packed == MAX_PACKED {
                 self.flush_pack(dest, stamp_us);
@@ -173,12 +175,16 @@ impl Wire {
         self.flush_pack(dest, stamp_us);
     }
 
-    fn flush_pack(&mut self, dest: SocketAddr, stamp_us: u64) {
+    fn flush_pack(&mut self, dests: &[SocketAddr], stamp_us: u64) {
         if self.packed == 0 {
             return;
         }
         let n = self.packed as u64;
-        if self.socket.send_to(&self.pack, dest).is_ok() {
+        let mut reached = false;
+        for dest in dests {
+            reached |= self.socket.send_to(&self.pack, dest).is_ok();
+        }
+        if reached {
             self.sent += n;
             for i in 0..self.packed {
                 let start = usize::from(self.offsets[i]);
@@ -230,6 +236,7 @@ impl Slot {
         let stamp = self.stamp_us();
         let out = self.station.tick();
         Self::transmit(&mut self.wires, out, stamp);
+        self.harden_checks(stamp);
         for w in self.wires.iter_mut() {
             if w.pending && w.budget == 0 {
                 w.budget_stops += 1;
@@ -243,6 +250,27 @@ impl Slot {
         let kind = self.wires[link].kind;
         let out = self.station.on_datagram(kind, datagram, from);
         Self::transmit(&mut self.wires, out, stamp);
+    }
+
+    /// A tlog that stopped is told to every peer (STATUSTEXT CRITICAL); a key set by
+    /// SETUP_SIGNING is written to the key file.
+    fn harden_checks(&mut self, stamp: u64) {
+        for k in 0..self.wires.len() {
+            if let Some(e) = self.wires[k].tlog.take_failure() {
+                let text = format!(
+                    "{} tlog write failed, logging stopped: {e}",
+                    link_name(self.wires[k].kind)
+                );
+                tracing::error!("vehicle {}: {text}", self.index);
+                let out = self
+                    .station
+                    .announce(crate::autopilot::Severity::Critical, &text);
+                Self::transmit(&mut self.wires, out, stamp);
+            }
+        }
+        if self.station.take_key_change() {
+            super::live::save_signing_key(self.config.signing_key.as_deref(), &self.station);
+        }
     }
 
     /// Read `link` until `WouldBlock` or its budget runs out.
@@ -467,6 +495,14 @@ impl Group {
             if stop.load(Ordering::Relaxed) {
                 break;
             }
+            // Faster than real time, the transfer protocols' retries run on the wall clock (they
+            // wait for a client's round trip).
+            if opts.speed > 1.0 {
+                let wall_us = wall0.elapsed().as_micros() as u64;
+                for slot in self.slots.iter_mut() {
+                    slot.station.set_transfer_clock(wall_us);
+                }
+            }
             // Datagrams first: each link up to its budget.
             for slot in self.slots.iter_mut() {
                 for link in 0..2 {
@@ -481,8 +517,13 @@ impl Group {
             let now = Instant::now();
             if now >= next_deadline {
                 for slot in self.slots.iter_mut() {
-                    slot.lateness
-                        .record(Instant::now().saturating_duration_since(next_deadline));
+                    // At `--speed max` there is no deadline: every tick counts as on time.
+                    let late = if tick_wall > Duration::ZERO {
+                        Instant::now().saturating_duration_since(next_deadline)
+                    } else {
+                        Duration::ZERO
+                    };
+                    slot.lateness.record(late);
                     slot.tick();
                 }
                 if let Some(sh) = self.shared.as_mut() {
@@ -523,6 +564,13 @@ impl Group {
                             "{}",
                             stats_line(&self.report(s, wall0, vt0), opts.speed, fleet)
                         );
+                        for kind in [LinkKind::Gcs, LinkKind::Api] {
+                            tracing::info!(
+                                "stats: {} link: {}",
+                                link_name(kind),
+                                s.station.link(kind).guard().stats().summary()
+                            );
+                        }
                     }
                 }
             }
@@ -563,6 +611,7 @@ impl Group {
             .map(|s| self.report(s, wall0, vt0))
             .collect();
         for s in self.slots.iter_mut() {
+            super::live::save_signing_key(s.config.signing_key.as_deref(), &s.station);
             for w in s.wires.iter_mut() {
                 let name = link_name(w.kind);
                 if let Err(e) = w.tlog.finish(name) {
@@ -580,6 +629,10 @@ impl Group {
                     st.rx_frames,
                     w.sent,
                     w.dropped
+                );
+                tracing::info!(
+                    "{who}{name} link: {}",
+                    s.station.link(w.kind).guard().stats().summary()
                 );
             }
         }
@@ -740,7 +793,7 @@ pub fn run(
         let h = std::thread::Builder::new()
             .name(format!("tick-{t}"))
             .spawn(move || {
-                if let Some(p) = opts.realtime_priority.filter(|_| opts.speed.is_finite()) {
+                if let Some(p) = opts.realtime_priority.filter(|_| opts.speed <= 1.0) {
                     match super::wait::set_realtime(p) {
                         Ok(()) if t == 0 => {
                             tracing::info!("tick threads: SCHED_FIFO priority {p}")
