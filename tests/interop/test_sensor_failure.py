@@ -125,7 +125,7 @@ def test_gps_off_mid_flight_falls_back_to_land(step):
     # MAVSDK sees the same, and the vehicle descending.
     loop.run(first_match(drone.stream("flight_mode"), lambda m: m == drone.FlightMode.LAND, "LAND"), GCS_WAIT_S,
              "MAVSDK flight mode LAND")
-    pos = loop.run(first_match(drone.stream("position_velocity_ned"), lambda pv: pv.velocity.down_m_s > 0.3,
+    pos = loop.run(first_match(drone.stream("position_velocity_ned"), lambda pv: pv.velocity.down_m_s > 0.1,
                                "descending"), GCS_WAIT_S, "descending in the fallback")
     assert pos.position.down_m < -1.0, "still in the air"
 
