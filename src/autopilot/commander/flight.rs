@@ -10,7 +10,7 @@ use super::{
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
-use crate::autopilot::mode_state::{Entry, ModeState, ReturnPhase};
+use crate::autopilot::mode_state::{Entry, ModeState};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::control::reference::ReferenceLimits;
 use crate::frames;
@@ -19,22 +19,18 @@ impl Autopilot {
     /// Set the reference target for the current mode, on entering it in the air.
     fn enter_mode_airborne(&mut self, params: &ParamTable) {
         match *self.mode.state() {
-            ModeState::Position | ModeState::Hold => self.refgen.brake(),
+            ModeState::Position | ModeState::Hold => {
+                self.position_z_hold_m = None;
+                self.refgen.brake()
+            }
+            ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
             ModeState::Mission(_) | ModeState::Land => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
                 self.refgen
                     .set_position_target(Vector3::new(here.x, here.y, t.height_m));
             }
-            ModeState::Return(_) => {
-                if let Some(r) = self.mode.return_mut() {
-                    r.phase = ReturnPhase::Climb;
-                }
-                let here = self.refgen.braking_point();
-                let z = here.z.max(params.f(Param::RtlReturnAlt));
-                self.refgen
-                    .set_position_target(Vector3::new(here.x, here.y, z));
-            }
+            ModeState::Return(_) => self.enter_return(params),
             ModeState::Offboard => {
                 if let Some(o) = self.offboard.last() {
                     o.apply(&mut self.refgen);
@@ -54,6 +50,7 @@ impl Autopilot {
         let dn_max = params.f(Param::MpcZVelMaxDn);
         let (vel_xy, vel_up) = match self.mode.state() {
             ModeState::Offboard => (vmax, up_max),
+            ModeState::Position => (params.f(Param::MpcVelManual).min(vmax), up_max),
             ModeState::Mission(m) => (
                 m.setpoint
                     .map(|sp| sp.speed_mps)
@@ -68,22 +65,32 @@ impl Autopilot {
                 self.climb_override_mps.unwrap_or(up_max).min(up_max),
             ),
         };
+        let position_mode = matches!(self.mode.state(), ModeState::Position);
         ReferenceLimits {
             vel_xy_mps: vel_xy,
             vel_up_mps: vel_up,
             vel_down_mps: self.descent_override_mps.unwrap_or(dn_max).min(dn_max),
-            acc_xy_mps2: params.f(Param::MpcAccHor),
+            acc_xy_mps2: if position_mode {
+                params.f(Param::MpcAccHorMax)
+            } else {
+                params.f(Param::MpcAccHor)
+            },
             acc_up_mps2: params.f(Param::MpcAccUpMax),
             acc_down_mps2: params.f(Param::MpcAccDownMax),
             jerk_mps3: params.f(Param::MpcJerkAuto),
-            yaw_rate_radps: params.f(Param::MpcYawrautoMax).to_radians(),
+            yaw_rate_radps: if position_mode {
+                params.f(Param::MpcManYMax).to_radians()
+            } else {
+                params.f(Param::MpcYawrautoMax).to_radians()
+            },
         }
     }
 
     /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
     /// setpoint that lifts off ([`crate::autopilot::offboard::OffboardTarget::wants_takeoff`]).
-    pub(super) fn wants_takeoff(&self) -> bool {
+    pub(super) fn wants_takeoff(&self, params: &ParamTable) -> bool {
         match self.mode.state() {
+            ModeState::Position | ModeState::Stick(_) => self.manual_wants_takeoff(params),
             ModeState::Takeoff(_) => true,
             ModeState::Mission(m) => m
                 .setpoint
@@ -102,6 +109,7 @@ impl Autopilot {
         if self.mode.take_entry() {
             self.enter_mode_airborne(params);
         }
+        let mut attitude = None;
         match *self.mode.state() {
             ModeState::Takeoff(_) => {
                 if self.refgen.settled() {
@@ -135,26 +143,7 @@ impl Autopilot {
                 }
             }
             ModeState::Land => self.descend(view, params),
-            ModeState::Return(r) => match r.phase {
-                ReturnPhase::Climb => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Cruise;
-                        }
-                        let z = self.refgen.current().pos_m.z;
-                        self.refgen.set_position_target(Vector3::new(0.0, 0.0, z));
-                    }
-                }
-                ReturnPhase::Cruise => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Descend;
-                        }
-                        self.say(Severity::Info, "Return: landing at home");
-                    }
-                }
-                ReturnPhase::Descend => self.descend(view, params),
-            },
+            ModeState::Return(r) => self.step_return(view, params, r.phase),
             ModeState::Offboard => {
                 if !self
                     .offboard
@@ -166,6 +155,8 @@ impl Autopilot {
                         Entry::KeepTarget,
                         Some((Severity::Warning, "Offboard setpoints lost: Hold")),
                     );
+                } else {
+                    attitude = self.offboard_attitude_target(view);
                 }
             }
             ModeState::Mission(m) => {
@@ -186,13 +177,20 @@ impl Autopilot {
                     }
                 }
             }
-            ModeState::Position | ModeState::Hold => {}
+            ModeState::Position => self.step_position_sticks(params),
+            ModeState::Stick(m) => attitude = Some(self.stick_target(m, view, params, dt_s)),
+            ModeState::Hold => {}
         }
         // One land detector for every mode.
-        if self.detect_landing(view) {
+        let landed = self.detect_landing(view);
+        self.sync_reference(attitude.is_some() && !landed, view);
+        if landed {
             return DriveRequest::Idle;
         }
-        DriveRequest::Closed(self.refgen.step(dt_s))
+        match attitude {
+            Some(t) => DriveRequest::Attitude(t),
+            None => DriveRequest::Closed(self.refgen.step(dt_s)),
+        }
     }
 
     /// Advance the mission executor and act on its events.
@@ -219,7 +217,7 @@ impl Autopilot {
 
     /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,
     /// MPC_LAND_SPEED for the last [`LAND_SLOW_HEIGHT_M`]; the land detector ends it.
-    fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
+    pub(super) fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
         let v = if view.pos_m.z > LAND_SLOW_HEIGHT_M {
             params.f(Param::MpcZVelMaxDn)
         } else {
