@@ -13,12 +13,13 @@ use anyhow::{Context, Result};
 use super::config::VehicleConfig;
 use super::fleet::{self, FleetOptions, Member};
 use super::station::Station;
+use super::tlog_writer::TlogThread;
 use super::vehicle::Vehicle;
 use crate::autopilot::Param;
 use crate::config::Scenario;
 use crate::frames::Geodetic;
 use crate::link::VehicleApi as _;
-use crate::link::tlog::TlogWriter;
+use crate::link::signing::{SigningKey, timestamp_from_unix_us};
 
 /// `--speed`: a factor in (0, 1000], or `max` (as fast as the CPU allows; infinite here).
 fn parse_speed(s: &str) -> Result<f64, String> {
@@ -134,6 +135,11 @@ pub struct RunArgs {
     /// Home altitude AMSL (m) [default: the plan's, else 488].
     #[arg(long, allow_negative_numbers = true)]
     pub home_alt: Option<f64>,
+    /// MAVLink 2 signing key file (32 bytes, or 32 + an 8-byte little-endian timestamp, or 64
+    /// hex digits): sign everything sent, refuse unsigned or badly signed frames (RADIO_STATUS
+    /// excepted). The key and the last timestamp are written back at exit and on SETUP_SIGNING.
+    #[arg(long)]
+    pub signing_key: Option<PathBuf>,
 }
 
 impl Default for RunArgs {
@@ -163,6 +169,7 @@ impl Default for RunArgs {
             home_lat: None,
             home_lon: None,
             home_alt: None,
+            signing_key: None,
         }
     }
 }
@@ -307,8 +314,9 @@ fn parse_positions(text: &str, default_alt_m: f64) -> Result<Vec<Geodetic>> {
     Ok(out)
 }
 
-/// One link's tlog, stamped by the caller (Unix start time plus vehicle time).
-pub struct Tlog(Option<TlogWriter>);
+/// One link's tlog, stamped by the caller (Unix start time plus vehicle time), written by its
+/// own thread (see [`super::tlog_writer`]).
+pub struct Tlog(Option<TlogThread>);
 
 impl Tlog {
     /// No log.
@@ -317,38 +325,60 @@ impl Tlog {
     }
 
     fn create(path: &Path) -> Result<Self> {
-        let w = TlogWriter::create(path)
+        let w = TlogThread::create(path)
             .with_context(|| format!("creating the tlog {}", path.display()))?;
         tracing::info!("tlog: {}", path.display());
         Ok(Tlog(Some(w)))
     }
 
-    /// Append `frame` stamped `unix_us`.
+    /// Append `frame` stamped `unix_us` (never waits on the disk).
     pub fn write(&mut self, unix_us: u64, frame: &[u8]) {
-        if let Some(w) = self.0.as_mut()
-            && let Err(e) = w.write(unix_us, frame)
-        {
-            tracing::warn!("tlog write failed, logging stopped: {e}");
-            self.0 = None;
+        if let Some(w) = self.0.as_ref() {
+            w.write(unix_us, frame);
         }
     }
 
     /// Push the buffered frames to the file (the log protocol is about to read it).
     pub fn flush(&mut self) {
-        if let Some(w) = self.0.as_mut()
-            && let Err(e) = w.flush()
-        {
-            tracing::warn!("tlog flush failed: {e}");
+        if let Some(w) = self.0.as_ref() {
+            w.flush();
         }
     }
 
-    /// Flush and close.
+    /// The write failure that stopped this tlog, once (the runner tells every peer).
+    pub fn take_failure(&self) -> Option<String> {
+        self.0.as_ref().and_then(TlogThread::take_failure)
+    }
+
+    /// Write what is buffered, close, and report frames written and lost.
     pub fn finish(&mut self, link: &str) -> Result<()> {
-        if let Some(mut w) = self.0.take() {
-            w.flush().context("flushing the tlog")?;
-            tracing::info!("{link} tlog: {} frames written", w.frames());
+        if let Some(w) = self.0.take() {
+            let r = w.finish();
+            match r.failure {
+                Some(f) => tracing::error!(
+                    "{link} tlog: write failed ({f}); logging stopped: {} frames written, {} lost",
+                    r.written,
+                    r.lost
+                ),
+                None if r.lost > 0 => tracing::warn!(
+                    "{link} tlog: {} frames written, {} lost (the disk could not keep up)",
+                    r.written,
+                    r.lost
+                ),
+                None => tracing::info!("{link} tlog: {} frames written", r.written),
+            }
         }
         Ok(())
+    }
+}
+
+/// Write `station`'s signing key and its latest timestamp back to `path`.
+pub fn save_signing_key(path: Option<&Path>, station: &Station) {
+    let (Some(path), Some(key)) = (path, station.signing_key()) else {
+        return;
+    };
+    if let Err(e) = std::fs::write(path, key.to_bytes()) {
+        tracing::warn!("signing key: writing {} failed: {e}", path.display());
     }
 }
 
@@ -430,6 +460,20 @@ pub fn run(args: RunArgs) -> Result<()> {
         Some(name) => Some(name.parse::<crate::control::ControllerKind>()?),
         None => None,
     };
+    let signing_key = match &args.signing_key {
+        Some(path) => {
+            let bytes = std::fs::read(path)
+                .with_context(|| format!("reading the signing key {}", path.display()))?;
+            let key = SigningKey::parse(&bytes)
+                .with_context(|| format!("the signing key {}", path.display()))?;
+            tracing::info!(
+                "signing: every frame signed, unsigned frames refused (key {})",
+                path.display()
+            );
+            Some(key)
+        }
+        None => None,
+    };
     let mut members = Vec::with_capacity(usize::from(n));
     for (i, home) in (0..n).zip(homes) {
         let mut config = args.member_config(i, plan_home)?;
@@ -475,7 +519,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             ("API", config.api_local, config.api_remote),
         ] {
             tracing::info!(
-                "{who}{name} link: local udp {local} -> remote udp {remote} (sysid {}, compid 1; replies go to whoever speaks)",
+                "{who}{name} link: local udp {local} -> remote udp {remote} (sysid {}, compid 1; every peer that addresses us is served)",
                 config.system_id
             );
         }
@@ -493,7 +537,10 @@ pub fn run(args: RunArgs) -> Result<()> {
                 "max".to_owned()
             }
         );
-        let station = Station::new(vehicle, &config);
+        config.signing_key = args.signing_key.clone();
+        let mut station = Station::new(vehicle, &config);
+        // Signing timestamps start at the wall clock of vehicle time 0 (a SETUP_SIGNING key too).
+        station.set_signing(signing_key.as_ref(), timestamp_from_unix_us(unix_start_us));
         members.push(Member {
             config,
             station,
