@@ -152,7 +152,9 @@ impl Guard {
         {
             return false;
         }
-        if peers::qualifies(f, our_sysid) {
+        // Without a key a signature cannot be checked: a signed frame is handled but makes no
+        // peer (a ground station signs only for a vehicle that has its key).
+        if peers::qualifies(f, our_sysid) && (f.signature.is_none() || self.verifier.enabled()) {
             self.qualified = true;
         }
         true

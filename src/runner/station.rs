@@ -357,7 +357,7 @@ impl Station {
 mod tests {
     use mavlink::dialects::common::*;
     use mavlink::types::CharArray;
-    use mavlink::{MavHeader, Message as _};
+    use mavlink::{MavHeader, Message as _, MessageData as _};
 
     use super::*;
     use crate::link::codec::{self, Body};
@@ -605,8 +605,16 @@ mod tests {
                 d[2] = 0x02;
                 d
             }),
-            // A garbage signature is accepted as signed-but-unverified only without a key;
-            // it is still a well-formed frame, so it is tested in the signing test.
+            // A garbage signature (no key here, so it cannot be checked: handled, no peer).
+            (50_006, {
+                let mut d = datagram(&gcs_heartbeat());
+                d[2] = 0x01;
+                let n = d.len() - 2;
+                let crc = mavlink::calculate_crc(&d[1..n], HEARTBEAT_DATA::EXTRA_CRC);
+                d[n..].copy_from_slice(&crc.to_le_bytes());
+                d.extend_from_slice(&[0xA5; 13]);
+                d
+            }),
         ];
         for (port, d) in &junk {
             st.on_datagram(LinkKind::Gcs, d, attacker(*port));

@@ -9,6 +9,7 @@ import math
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
@@ -185,6 +186,9 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
     sitl = Sitl(tmp_path, "hostile", speed=1, extra_args=["--stats"]).start()
     gcs = MavClient(sitl.gcs_port)
     api = MavClient(sitl.api_port, source_system=245, source_component=190)
+    for c in (gcs, api):
+        # A Python client on a loaded machine: room for the streams while its thread waits.
+        c.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     try:
         gcs.wait_heartbeat(10)
         api.wait_heartbeat(10)
