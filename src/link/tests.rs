@@ -768,3 +768,41 @@ fn a_refused_mission_count_does_not_wedge_the_upload_in_progress() {
 }
 
 mod protocol;
+
+/// Issue 13, item 6: SET_MESSAGE_INTERVAL at its lower bound (1 ms, one per tick) for every
+/// stream cannot flood the link: 10 s of vehicle time stay within the transmit budget, and the
+/// HEARTBEAT still goes out at 1 Hz.
+#[test]
+fn every_stream_at_1_khz_stays_within_the_link_s_transmit_budget() {
+    use crate::link::guard::{TX_BURST_BYTES, TX_BYTES_PER_S};
+    let mut v = TestVehicle::new();
+    let mut link = Link::new(LinkKind::Gcs, 1);
+    let ids = (0..400u32).filter(|id| *id != telemetry::id::HEARTBEAT);
+    for id in ids {
+        let set = command_long(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id as f32, 1000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            (1, 1),
+        );
+        exchange(&mut link, &mut v, &set, MavlinkVersion::V2);
+    }
+    let mut bytes = 0usize;
+    let mut heartbeats = 0;
+    let mut out = Outbox::new();
+    for k in 0..10_000u64 {
+        out.clear();
+        link.poll(k * 1_000, &mut v, &mut out);
+        for f in out.tx_frames() {
+            bytes += f.len();
+            heartbeats += usize::from(f[7] == 0 && f[8] == 0 && f[9] == 0);
+        }
+    }
+    let cap = (TX_BYTES_PER_S * 10 + TX_BURST_BYTES) as usize + 300;
+    assert!(bytes <= cap, "{bytes} B in 10 s > {cap}");
+    assert!(
+        bytes >= (TX_BYTES_PER_S * 9) as usize,
+        "{bytes}: the streams use the budget"
+    );
+    assert!((10..=11).contains(&heartbeats), "{heartbeats} heartbeats");
+    assert!(link.guard().stats().tx_throttled > 100_000);
+}
