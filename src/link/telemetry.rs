@@ -55,6 +55,7 @@ pub mod id {
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
     pub const PROTOCOL_VERSION: u32 = 300;
+    pub const SYSTEM_TIME: u32 = 2;
     pub const COMPONENT_INFORMATION: u32 = 395;
     pub const COMPONENT_METADATA: u32 = 397;
 }
@@ -103,6 +104,9 @@ pub enum LinkKind {
 pub struct VehicleStatus {
     /// Vehicle time (µs since start).
     pub time_us: u64,
+    /// Unix time (µs) at vehicle time 0: SYSTEM_TIME says this plus vehicle time, so a client's
+    /// clock sync sees vehicle time at any `--speed` (as PX4 in lockstep does). 0: unknown.
+    pub unix_start_us: u64,
     /// Armed.
     pub armed: bool,
     /// PX4 custom_mode.
@@ -166,6 +170,13 @@ pub struct VehicleStatus {
     pub rotor_max_radps: f64,
     /// The setpoint the controller follows (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED).
     pub target: TargetStatus,
+    /// The navigation estimate (ESTIMATOR_STATUS), meaningful when `nav_known`.
+    pub nav: crate::nav::NavEstimate,
+    /// An estimator runs (else ESTIMATOR_STATUS reports every solution good).
+    pub nav_known: bool,
+    /// Sensors whose SYS_STATUS health bit is cleared, in FAILURE_UNIT order (gyro, accel, mag,
+    /// baro, GPS): a failure the sensor itself notices, or no sample within its timeout.
+    pub sensor_unhealthy: [bool; 5],
     /// Manual control as RC (RC_CHANNELS).
     pub rc: RcStatus,
 }
@@ -225,6 +236,7 @@ impl Default for VehicleStatus {
     fn default() -> Self {
         VehicleStatus {
             time_us: 0,
+            unix_start_us: 0,
             armed: false,
             custom_mode: 0,
             landed_state: LandedState::OnGround,
@@ -256,6 +268,9 @@ impl Default for VehicleStatus {
             rotor_speeds_radps: [0.0; 4],
             rotor_max_radps: 1.0,
             target: TargetStatus::default(),
+            nav: crate::nav::NavEstimate::default(),
+            nav_known: false,
+            sensor_unhealthy: [false; 5],
             rc: RcStatus::default(),
         }
     }
@@ -355,6 +370,8 @@ impl Scheduler {
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
             // PX4's Normal and Onboard tables: 5 Hz.
             (id::RC_CHANNELS, 5.0, 5.0),
+            // PX4 streams SYSTEM_TIME at 1 Hz on both (vehicle time: see VehicleStatus).
+            (id::SYSTEM_TIME, 1.0, 1.0),
         ];
         let streams = table
             .iter()
@@ -430,6 +447,19 @@ impl Scheduler {
     }
 }
 
+/// SYSTEM_TIME: Unix time on vehicle time (the start's wall clock plus vehicle time; 0 when
+/// the start's is unknown, as PX4 says before its clock is set) and time since boot.
+fn system_time(st: &VehicleStatus) -> MavMessage {
+    MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+        time_unix_usec: if st.unix_start_us == 0 {
+            0
+        } else {
+            st.unix_start_us + st.time_us
+        },
+        time_boot_ms: st.time_boot_ms(),
+    })
+}
+
 /// Messages for stream `msg_id` (one, or several for the research streams), passed to `each`.
 pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage)) {
     match msg_id {
@@ -460,6 +490,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
         id::ESTIMATOR_STATUS => each(&estimator_status(st)),
         id::PROTOCOL_VERSION => each(&protocol_version()),
+        id::SYSTEM_TIME => each(&system_time(st)),
         id::COMPONENT_METADATA => each(&component_metadata(st)),
         id::COMPONENT_INFORMATION => each(&component_information(st)),
         id::DEBUG_VECT => {
@@ -573,8 +604,21 @@ pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     })
 }
 
+/// SYS_STATUS bits of the gyro, accel, mag, baro and GPS (FAILURE_UNIT order).
+const SENSOR_BITS: [u32; 5] = [1, 2, 4, 8, 32];
+/// SYS_STATUS AHRS bit (the estimator's attitude).
+const SENSOR_AHRS: u32 = 0x20_0000;
+
 fn sys_status(st: &VehicleStatus) -> MavMessage {
     let mut health = SENSORS;
+    for (bit, unhealthy) in SENSOR_BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            health &= !bit;
+        }
+    }
+    if st.nav_known && !st.nav.flags.attitude {
+        health &= !SENSOR_AHRS;
+    }
     if st.rotor_effectiveness.iter().any(|e| *e < 0.999) {
         health &= !SENSOR_MOTORS;
     }
@@ -790,6 +834,19 @@ const HIGHRES_IMU_FIELDS: u16 = 0x1BFF;
 /// horizontal positions: the vehicle flies on its true state, so all are good all the time.
 const ESTIMATOR_FLAGS: u16 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 256 | 512;
 
+/// HIGHRES_IMU `fields_updated` without the fields of unhealthy sensors (accel bits 0-2, gyro
+/// 3-5, mag 6-8, baro 9, 11, 12).
+fn highres_fields(st: &VehicleStatus) -> u16 {
+    const BITS: [u16; 5] = [0x0038, 0x0007, 0x01C0, 0x1A00, 0];
+    let mut f = HIGHRES_IMU_FIELDS;
+    for (b, unhealthy) in BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            f &= !b;
+        }
+    }
+    f
+}
+
 fn i16_of(x: f64) -> i16 {
     x.round().clamp(-32767.0, 32767.0) as i16
 }
@@ -822,7 +879,7 @@ fn highres_imu(st: &VehicleStatus) -> MavMessage {
         diff_pressure: 0.0,
         pressure_alt: s.baro.pressure_alt_m as f32,
         temperature: s.baro.temperature_degc as f32,
-        fields_updated: HighresImuUpdatedFlags::from_bits_retain(HIGHRES_IMU_FIELDS),
+        fields_updated: HighresImuUpdatedFlags::from_bits_retain(highres_fields(st)),
         id: 0,
     })
 }
@@ -1109,20 +1166,49 @@ fn actuator_output_status(st: &VehicleStatus) -> MavMessage {
     })
 }
 
-/// ESTIMATOR_STATUS (230): no estimator runs (the vehicle flies on its true state), so every
-/// solution flag is good, the innovation test ratios are 0 and the accuracies exact.
+/// ESTIMATOR_STATUS flags of an estimate: attitude (1), horizontal (2) and vertical (4)
+/// velocity, relative and absolute horizontal position and both predicted ones (8, 16, 256,
+/// 512), absolute and above-ground height (32, 64), constant position mode without horizontal
+/// aiding (128), GPS glitch (1024).
+pub fn estimator_flags(f: &crate::nav::NavFlags) -> u16 {
+    let mut bits = 0u16;
+    for (on, b) in [
+        (f.attitude, 1),
+        (f.velocity_horiz, 2),
+        (f.velocity_vert, 4),
+        (f.pos_horiz, 8 | 16 | 256 | 512),
+        (f.pos_vert, 32 | 64),
+        (!f.pos_horiz, 128),
+        (f.gps_glitch, 1024),
+    ] {
+        if on {
+            bits |= b;
+        }
+    }
+    bits
+}
+
+/// ESTIMATOR_STATUS (230): the estimator's flags, test ratios and accuracies; without an
+/// estimator (no sensor model behind the status) every solution flag is good and the accuracies
+/// exact.
 fn estimator_status(st: &VehicleStatus) -> MavMessage {
+    let (flags, r, eph, epv) = if st.nav_known {
+        let n = &st.nav;
+        (estimator_flags(&n.flags), n.ratios, n.eph_m, n.epv_m)
+    } else {
+        (ESTIMATOR_FLAGS, crate::nav::TestRatios::default(), 0.0, 0.0)
+    };
     MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
         time_usec: st.time_us,
-        vel_ratio: 0.0,
-        pos_horiz_ratio: 0.0,
-        pos_vert_ratio: 0.0,
-        mag_ratio: 0.0,
+        vel_ratio: r.vel as f32,
+        pos_horiz_ratio: r.pos_horiz as f32,
+        pos_vert_ratio: r.pos_vert as f32,
+        mag_ratio: r.mag as f32,
         hagl_ratio: 0.0,
         tas_ratio: 0.0,
-        pos_horiz_accuracy: 0.0,
-        pos_vert_accuracy: 0.0,
-        flags: EstimatorStatusFlags::from_bits_retain(ESTIMATOR_FLAGS),
+        pos_horiz_accuracy: eph as f32,
+        pos_vert_accuracy: epv as f32,
+        flags: EstimatorStatusFlags::from_bits_retain(flags),
     })
 }
 

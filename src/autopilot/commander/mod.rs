@@ -32,8 +32,11 @@ use crate::plan::MissionItem;
 mod commands;
 mod flight;
 mod manual_flight;
+mod nav;
 mod return_flight;
 mod safety;
+#[cfg(test)]
+mod safety_tests;
 #[cfg(test)]
 mod tests;
 
@@ -69,6 +72,8 @@ pub struct VehicleView {
     pub hover_thrust_n: f64,
     /// Collective thrust U1 commanded at the last step (N; the land detector's "low thrust").
     pub thrust_n: f64,
+    /// What the navigation estimator says (default: no estimator, every check passes).
+    pub nav: super::nav_failsafe::NavView,
     /// The battery's warning level (BAT_*_THR).
     pub battery_warning: crate::plant::battery::BatteryWarning,
     /// Flight time the battery has left at the present draw (s), if known.
@@ -116,6 +121,10 @@ pub struct Autopilot {
     offboard: OffboardStream,
     mission: MissionExecutor,
     motor_failed: [bool; 4],
+    /// Sensor failures injected by MAV_CMD_INJECT_FAILURE (the sensor model applies them).
+    sensor_failures: crate::sensors::failure::SensorFailures,
+    /// The navigation failsafe's state ([`super::nav_failsafe`]).
+    nav_failsafe: super::nav_failsafe::NavFailsafeState,
     crashed: bool,
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
@@ -128,6 +137,8 @@ pub struct Autopilot {
     rc_failsafe: RcLossFailsafe,
     /// The attitude-level stick modes' state (heading setpoint, altitude held).
     stick_state: AttitudeModeState,
+    /// Offboard attitude: the heading slewed toward the setpoint's.
+    offboard_yaw_sp_rad: Option<f64>,
     /// Position mode: the altitude held while the horizontal sticks move the vehicle.
     position_z_hold_m: Option<f64>,
     /// The last airborne step drove the attitude law (the reference generator is stale).
@@ -155,6 +166,8 @@ impl Autopilot {
             offboard: OffboardStream::new(),
             mission: MissionExecutor::new(ExecConfig::default(), home),
             motor_failed: [false; 4],
+            sensor_failures: crate::sensors::failure::SensorFailures::NONE,
+            nav_failsafe: super::nav_failsafe::NavFailsafeState::default(),
             crashed: false,
             view: VehicleView::default(),
             events: EventQueue::new(),
@@ -163,6 +176,7 @@ impl Autopilot {
             rc_failsafe: RcLossFailsafe::new(),
             stick_state: AttitudeModeState::default(),
             position_z_hold_m: None,
+            offboard_yaw_sp_rad: None,
             attitude_level: false,
             attitude_climb_sp_mps: None,
         }
@@ -354,6 +368,7 @@ impl Autopilot {
                 self.disarm("Disarmed after crash");
             }
         }
+        self.step_nav_failsafe(view, params);
         self.step_safety(view, params);
         self.step_manual(view, params);
         if self.mode() == FlightMode::Mission {

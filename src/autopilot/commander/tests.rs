@@ -383,15 +383,35 @@ fn failure_injection_is_gated_and_limited_to_motors() {
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OK, 0)), CommandResult::Accepted);
     assert_eq!(s.ap.motor_failed(), [false; 4]);
     assert_eq!(s.cmd(inj(2, 1)), CommandResult::Unsupported, "STUCK");
+    // Sensors: accepted where the sensor model simulates the type (docs/nav.md).
+    let sensor = |unit, failure_type, instance| VehicleCommand::InjectFailure {
+        unit,
+        failure_type,
+        instance,
+    };
+    assert_eq!(s.cmd(sensor(4, 1, 0)), CommandResult::Accepted, "GPS OFF");
+    assert!(s.events().contains(&AutopilotEvent::SensorFailure {
+        unit: crate::sensors::failure::SensorUnit::Gps,
+        failure: crate::sensors::failure::FailureType::Off,
+    }));
     assert_eq!(
-        s.cmd(VehicleCommand::InjectFailure {
-            unit: 4,
-            failure_type: 1,
-            instance: 0
-        }),
+        s.cmd(sensor(4, 3, 0)),
         CommandResult::Unsupported,
-        "GPS"
+        "GPS GARBAGE"
     );
+    assert_eq!(
+        s.cmd(sensor(0, 6, 1)),
+        CommandResult::Unsupported,
+        "gyro DELAYED"
+    );
+    assert_eq!(
+        s.cmd(sensor(3, 2, 2)),
+        CommandResult::Denied,
+        "baro instance 2"
+    );
+    assert_eq!(s.cmd(sensor(3, 9, 0)), CommandResult::Unsupported, "type 9");
+    assert_eq!(s.cmd(sensor(4, 0, 0)), CommandResult::Accepted, "GPS OK");
+    assert!(!s.ap.sensor_failures().any());
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 5)), CommandResult::Denied);
     // Disabled: no new failure, but one injected before can still be cleared.
     assert_eq!(s.cmd(inj(FAILURE_TYPE_OFF, 3)), CommandResult::Accepted);
@@ -740,4 +760,62 @@ fn resting_on_the_ground_at_the_setpoint_is_no_landing_until_a_setpoint_descends
     s.run(2.5);
     assert_eq!(s.ap.landed_state(), LandedState::OnGround);
     assert!(s.texts().contains(&"Landing detected"));
+}
+
+/// A gamepad session in Position mode, scripted: MANUAL_CONTROL every 20 ms.
+fn fly_sticks(s: &mut Script, seconds: f64, sticks: Sticks) {
+    for _ in 0..(seconds / 0.02).round() as usize {
+        assert_eq!(
+            s.cmd(VehicleCommand::ManualControl(sticks)),
+            CommandResult::Accepted
+        );
+        s.run(0.02);
+    }
+}
+
+#[test]
+fn position_mode_takes_off_on_the_climb_stick_holds_at_centre_and_flies_forward() {
+    let mut s = Script::new();
+    let centred = Sticks::CENTRED;
+    fly_sticks(&mut s, 0.1, centred);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Position)),
+        CommandResult::Accepted
+    );
+    arm(&mut s);
+    fly_sticks(&mut s, 1.0, centred);
+    assert!(!s.ap.airborne(), "centred throttle stays on the ground");
+    let up = Sticks {
+        throttle: 1.0,
+        ..centred
+    };
+    fly_sticks(&mut s, 4.0, up);
+    assert!(s.ap.airborne());
+    let z_up = s.view.pos_m.z;
+    assert!(z_up > 3.0, "climbed to {z_up}");
+    fly_sticks(&mut s, 6.0, centred);
+    let z0 = s.view.pos_m.z;
+    assert!(z0 - z_up < 2.5, "braked: {z_up} -> {z0}");
+    fly_sticks(&mut s, 2.0, centred);
+    assert!(
+        (s.view.pos_m.z - z0).abs() < 0.05,
+        "{z0} -> {}",
+        s.view.pos_m.z
+    );
+    let fwd = Sticks {
+        pitch: 1.0,
+        ..centred
+    };
+    fly_sticks(&mut s, 5.0, fwd);
+    assert!(
+        (s.view.vel_mps.x - 10.0).abs() < 0.1,
+        "{:?}",
+        s.view.vel_mps
+    );
+    assert!(
+        (s.view.pos_m.z - z0).abs() < 0.1,
+        "altitude held while moving"
+    );
+    fly_sticks(&mut s, 6.0, centred);
+    assert!(s.view.vel_mps.norm() < 0.01);
 }
