@@ -141,6 +141,24 @@ impl ReferenceGenerator {
         *self = ReferenceGenerator::new(pos_m, yaw_rad, limits);
     }
 
+    /// Restart at `pos_m` moving at `vel_mps` (zero acceleration and above), heading `yaw_rad`,
+    /// still heading that way (e.g. when a position mode takes over from an attitude-level one
+    /// in flight): in a steady ramp each lag trails its input by `v / w`, so the lags sit at
+    /// `pos + k v / w` and the carrot at `pos + 5 v / w`, moving at `v`.
+    pub fn reset_moving(&mut self, pos_m: Vector3<f64>, vel_mps: Vector3<f64>, yaw_rad: f64) {
+        self.reset(pos_m, yaw_rad);
+        if !vel_mps.iter().all(|c| c.is_finite()) {
+            return;
+        }
+        let step = vel_mps / self.w_radps;
+        for (k, lag) in self.lags.iter_mut().enumerate() {
+            *lag = pos_m + step * (4 - k) as f64;
+        }
+        self.carrot_m = pos_m + step * 5.0;
+        self.carrot_vel_mps = vel_mps;
+        self.target = Target::Velocity(vel_mps);
+    }
+
     /// New limits. Speed and acceleration limits act at once; a bandwidth change waits until
     /// the reference is at rest.
     pub fn set_limits(&mut self, limits: ReferenceLimits) {
@@ -510,5 +528,18 @@ mod tests {
         let t = g.position_target().unwrap_or_default();
         assert_eq!(t, Vector3::new(stop.x, 3.0, stop.z));
         assert_eq!(g.step(f64::NAN), g.current());
+    }
+
+    #[test]
+    fn a_moving_restart_continues_at_the_velocity_without_a_jump() {
+        let mut g = ReferenceGenerator::new(Vector3::zeros(), 0.0, ReferenceLimits::default());
+        let v = Vector3::new(4.0, -2.0, 1.0);
+        g.reset_moving(Vector3::new(10.0, 5.0, 3.0), v, 0.3);
+        let r = g.current();
+        assert!((r.pos_m - Vector3::new(10.0, 5.0, 3.0)).norm() < 1e-12);
+        assert!((r.vel_mps - v).norm() < 1e-9, "{:?}", r.vel_mps);
+        assert!(r.acc_mps2.norm() < 1e-9 && r.jerk_mps3.norm() < 1e-6);
+        let r = g.step(0.001);
+        assert!((r.vel_mps - v).norm() < 1e-6, "{:?}", r.vel_mps);
     }
 }

@@ -1456,4 +1456,52 @@ mod tests {
         };
         assert_eq!(p.type_mask.bits(), 0b1101_1111_1111);
     }
+
+    #[test]
+    fn rc_channels_reflect_the_sticks_and_the_rc_state() {
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&VehicleStatus::default()) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(
+            (r.chancount, r.chan1_raw),
+            (0, u16::MAX),
+            "nothing received yet"
+        );
+        let st = VehicleStatus {
+            rc: RcStatus {
+                present: true,
+                sticks: Some(RcSticks {
+                    roll: -1.0,
+                    pitch: 0.5,
+                    throttle: 0.25,
+                    yaw: 0.2,
+                    buttons: 0b10,
+                }),
+            },
+            ..Default::default()
+        };
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&st) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(
+            (r.chan1_raw, r.chan2_raw, r.chan3_raw, r.chan4_raw),
+            (1000, 1750, 1250, 1600)
+        );
+        assert_eq!(
+            (r.chan5_raw, r.chan6_raw, r.chan17_raw),
+            (1000, 2000, u16::MAX)
+        );
+        assert_eq!((r.chancount, r.rssi), (16, 255));
+        let lost = VehicleStatus {
+            rc: RcStatus {
+                present: false,
+                ..st.rc
+            },
+            ..st
+        };
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&lost) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(r.rssi, 0, "lost");
+    }
 }

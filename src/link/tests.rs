@@ -768,3 +768,99 @@ fn a_refused_mission_count_does_not_wedge_the_upload_in_progress() {
 }
 
 mod protocol;
+
+fn attitude_target_msg(mask: u8, q: [f32; 4], rates: [f32; 3], thrust: f32) -> MavMessage {
+    MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
+        time_boot_ms: 0,
+        q,
+        body_roll_rate: rates[0],
+        body_pitch_rate: rates[1],
+        body_yaw_rate: rates[2],
+        thrust,
+        target_system: 1,
+        target_component: 1,
+        type_mask: AttitudeTargetTypemask::from_bits_truncate(mask),
+        thrust_body: [0.0, 0.0, -0.25],
+    })
+}
+
+#[test]
+fn set_attitude_target_type_masks_decode_as_px4_reads_them() {
+    let decode = |m: &MavMessage| match m {
+        MavMessage::SET_ATTITUDE_TARGET(d) => super::attitude_setpoint(d),
+        _ => unreachable!(),
+    };
+    let q = [0.9, 0.1, -0.2, 0.3];
+    // MAVSDK set_attitude: rates ignored.
+    let a = decode(&attitude_target_msg(7, q, [1.0, 2.0, 3.0], 0.6));
+    assert_eq!(a.q_ned.map(|q| q.map(|c| c as f32)), Some(q));
+    assert_eq!(a.body_rates_frd_radps, [None; 3]);
+    assert!((a.thrust.unwrap_or_default() - 0.6).abs() < 1e-6);
+    // MAVSDK set_attitude_rate: attitude ignored; THROTTLE_IGNORE.
+    let a = decode(&attitude_target_msg(128 | 64, q, [1.0, 2.0, 3.0], 0.6));
+    assert_eq!(a.q_ned, None);
+    assert_eq!(a.body_rates_frd_radps, [Some(1.0), Some(2.0), Some(3.0)]);
+    assert_eq!(a.thrust, None);
+    // THRUST_BODY_SET: the thrust is -thrust_body[2]; a yaw rate kept as feed-forward.
+    let a = decode(&attitude_target_msg(32 | 3, q, [1.0, 2.0, 3.0], 0.9));
+    assert_eq!(a.body_rates_frd_radps, [None, None, Some(3.0)]);
+    assert!((a.thrust.unwrap_or_default() - 0.25).abs() < 1e-6);
+    // A NaN quaternion is no attitude.
+    let a = decode(&attitude_target_msg(7, [f32::NAN; 4], [0.0; 3], 0.5));
+    assert_eq!(a.q_ned, None);
+}
+
+#[test]
+fn manual_control_and_attitude_streams_open_their_modes() {
+    let mut v = TestVehicle::new();
+    let mut link = Link::new(LinkKind::Api, 1);
+    let set_mode = |main: f32| {
+        command_long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, main, 0.0, 0.0, 0.0, 0.0, 0.0],
+            (1, 1),
+        )
+    };
+    let r = exchange(&mut link, &mut v, &set_mode(2.0), MavlinkVersion::V2);
+    assert_eq!(
+        acks(&r)[0].result,
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+    );
+    let sticks = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        z: 500,
+        target: 1,
+        ..MANUAL_CONTROL_DATA::default()
+    });
+    // Another vehicle's sticks are not ours.
+    let other = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        z: 500,
+        target: 2,
+        ..MANUAL_CONTROL_DATA::default()
+    });
+    exchange(&mut link, &mut v, &other, MavlinkVersion::V2);
+    assert!(!v.ap.manual_control_present());
+    assert!(acks(&exchange(&mut link, &mut v, &sticks, MavlinkVersion::V2)).is_empty());
+    let r = exchange(&mut link, &mut v, &set_mode(7.0), MavlinkVersion::V2);
+    assert_eq!(acks(&r)[0].result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(v.ap.mode(), FlightMode::Stabilized);
+    // Offboard: refused without a stream, taken with an attitude stream.
+    let r = exchange(&mut link, &mut v, &set_mode(6.0), MavlinkVersion::V2);
+    assert_eq!(acks(&r)[0].result, MavResult::MAV_RESULT_DENIED);
+    let level = attitude_target_msg(7, [1.0, 0.0, 0.0, 0.0], [0.0; 3], 0.0);
+    assert!(acks(&exchange(&mut link, &mut v, &level, MavlinkVersion::V2)).is_empty());
+    // (Another command first: the same one again at once is a resend, answered as before.)
+    let arm = command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        (1, 1),
+    );
+    let r = exchange(&mut link, &mut v, &arm, MavlinkVersion::V2);
+    assert_eq!(
+        acks(&r)[0].result,
+        MavResult::MAV_RESULT_ACCEPTED,
+        "armed in Stabilized"
+    );
+    let r = exchange(&mut link, &mut v, &set_mode(6.0), MavlinkVersion::V2);
+    assert_eq!(acks(&r)[0].result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(v.ap.mode(), FlightMode::Offboard);
+}

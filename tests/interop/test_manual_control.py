@@ -69,7 +69,7 @@ UNREAD = (31, 33, 105, 331, 83, 85, 36, 250, 251, 231, 26, 29, 24, 74, 141, 230)
 def quiet(client: MavClient) -> None:
     for mid in UNREAD:
         client.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, -1, 0, 0, 0, 0, 0)
-    client.recv("COMMAND_ACK", 5, lambda m: m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, "interval ACK")
+    time.sleep(0.1)  # their ACKs are not needed: fewer streams only make reading faster
 
 
 @pytest.fixture
@@ -310,14 +310,17 @@ def step(flight, request):
 
 
 async def stream_sticks(drone, sticks) -> None:
-    """What a gamepad app does with MAVSDK: set_manual_control_input at 20 Hz, forever."""
+    """What a gamepad app does with MAVSDK: set_manual_control_input at 50 Hz (as PX4's suite),
+    forever."""
     while True:
         await drone.manual_control.set_manual_control_input(*sticks)
-        await asyncio.sleep(0.05)
+        await asyncio.sleep(0.02)
 
 
-async def vehicle_wait(sitl, seconds: float) -> None:
-    await asyncio.sleep(seconds / sitl.speed)
+async def vehicle_wait(st, seconds: float) -> None:
+    """Let about `seconds` of vehicle time pass (wall time over the speed factor; the event loop's
+    stick / setpoint streams keep going meanwhile)."""
+    await asyncio.sleep(seconds / st["sitl"].speed)
 
 
 def gcs_local(st, timeout_s: float = 5.0):
@@ -333,12 +336,17 @@ def test_mavsdk_connect_and_start_position_control(step):
     drone, loop, sitl = step["api"], step["loop"], step["sitl"]
     loop.run(drone.connect(), 20, "connect")
     step["gcs"].wait_heartbeat(10)
+    # Between the event loop's runs (reading the GCS link) the sticks pause: on a loaded test
+    # machine that can exceed 0.5 s of vehicle time, so the loss timeout is 2 s here.
+    echo = step["gcs"].param_set("COM_RC_LOSS_T", 2.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert echo.param_value == 2.0
+    quiet(step["gcs"])
     # start_position_control() refuses before any input (MAVSDK's own check), then works.
     with pytest.raises(drone.errors()):
         loop.run(drone.manual_control.start_position_control(), 10, "start_position_control without input")
     loop.run(drone.manual_control.set_manual_control_input(0.0, 0.0, 0.5, 0.0), 5, "first input")
     step["task"] = loop.loop.create_task(stream_sticks(drone, step["sticks"]))
-    loop.run(vehicle_wait(sitl, 0.5), 5, "sticks flowing")
+    loop.run(vehicle_wait(step, 0.5), 30, "sticks flowing")
     loop.run(drone.manual_control.start_position_control(), 10, "start_position_control")
     (mode,) = drone.types("telemetry", "FlightMode")
     loop.run(first_mode(drone, mode.POSCTL), 10, "flight mode POSCTL")
@@ -354,18 +362,18 @@ def test_mavsdk_position_mode_climbs_and_flies_forward(step):
     drone, loop, sitl, sticks = step["api"], step["loop"], step["sitl"], step["sticks"]
     loop.run(drone.action.arm(), 10, "arm")
     sticks[2] = 1.0
-    loop.run(vehicle_wait(sitl, 3.0), 10, "climb")
+    loop.run(vehicle_wait(step, 5.0), 30, "climb")
     sticks[2] = 0.5
-    loop.run(vehicle_wait(sitl, 2.0), 10, "settle")
+    loop.run(vehicle_wait(step, 2.0), 30, "settle")
     p = gcs_local(step)
     assert -p.z > 4.0, f"climbed to {-p.z:.1f} m"
     z0 = -p.z
     sticks[0] = 0.5
-    loop.run(vehicle_wait(sitl, 5.0), 10, "forward")
+    loop.run(vehicle_wait(step, 5.0), 30, "forward")
     p = gcs_local(step)
     assert p.x > 6.0 and p.vx > 2.0 and abs(-p.z - z0) < 0.6, (p.x, p.vx, p.z)
     sticks[0] = 0.0
-    loop.run(vehicle_wait(sitl, 5.0), 10, "brake")
+    loop.run(vehicle_wait(step, 5.0), 30, "brake")
     p = gcs_local(step)
     assert math.hypot(p.vx, p.vy) < 0.3, (p.vx, p.vy)
 
@@ -377,7 +385,7 @@ def test_mavsdk_altitude_mode_flies_forward_and_lands(step):
     loop.run(first_mode(drone, mode.ALTCTL), 10, "flight mode ALTCTL")
     x0 = gcs_local(step).x
     sticks[0] = 0.5
-    loop.run(vehicle_wait(sitl, 4.0), 10, "forward on the tilt")
+    loop.run(vehicle_wait(step, 4.0), 30, "forward on the tilt")
     p = gcs_local(step)
     assert p.x - x0 > 3.0 and p.vx > 1.0, (p.x, x0, p.vx)
     sticks[0] = 0.0

@@ -260,7 +260,10 @@ impl Autopilot {
     /// (its target from where the vehicle is, not from the stale reference).
     pub(super) fn sync_reference(&mut self, attitude_now: bool, view: &VehicleView) {
         if self.attitude_level && !attitude_now {
-            self.refgen.reset(view.pos_m, view.yaw_rad);
+            // At the vehicle's velocity: a reference at rest under a moving vehicle asks the
+            // position law for a full stop at once.
+            self.refgen
+                .reset_moving(view.pos_m, view.vel_mps, view.yaw_rad);
             self.mode.reenter();
         }
         if !attitude_now {
