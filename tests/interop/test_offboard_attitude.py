@@ -190,9 +190,15 @@ def test_pymavlink_attitude_type_mask_and_stream_loss(sitl):
         stream.stop()
         hb = gcs.recv("HEARTBEAT", wall_s(5), lambda m: m.custom_mode != PX4_OFFBOARD, "HEARTBEAT not OFFBOARD")
         assert hb.custom_mode in (PX4_HOLD, (4 << 16) | (6 << 24)), f"0x{hb.custom_mode:08x} {gcs.statustexts[-3:]}"
-        time.sleep(3.0 / sitl.speed)
-        p = newest(gcs, "LOCAL_POSITION_NED")
-        assert math.hypot(p.vx, p.vy, p.vz) < 0.5 and -p.z > 2.0, (p.vx, p.vy, p.vz, p.z)
+        # It was still climbing at about 4 m/s (the stream's attitude phases climb to ~25 m): Hold
+        # brakes within MPC_ACC_DOWN_MAX, measured 4-5 s to a stop; allow 8 s of vehicle time.
+        p = gcs.recv(
+            "LOCAL_POSITION_NED",
+            wall_s(8),
+            lambda m: math.hypot(m.vx, m.vy, m.vz) < 0.5,
+            "stopped in Hold",
+        )
+        assert -p.z > 2.0, (p.vx, p.vy, p.vz, p.z)
     finally:
         stream._stop.set()
         api.close()
