@@ -117,7 +117,7 @@ impl Action {
 }
 
 /// "Failsafe activated: entering Hold for N seconds", N = 0..25 (COM_FAIL_ACT_T's range).
-const HOLD_FOR: [&str; 26] = [
+pub(crate) const HOLD_FOR: [&str; 26] = [
     "Failsafe activated: entering Hold for 0 seconds",
     "Failsafe activated: entering Hold for 1 seconds",
     "Failsafe activated: entering Hold for 2 seconds",

@@ -39,35 +39,9 @@ pub const ALT_VEL_I_MAX: f64 = 3.0;
 /// Gravity for the vertical loop's feed-forward (m/s^2; the paper's value; the integral takes
 /// up a plant with another).
 const GRAVITY_MPS2: f64 = 9.81;
-/// The RC-loss failsafe's delay texts (COM_FAIL_ACT_T rounded to whole seconds, at most 25).
-const HOLD_DELAY_TEXTS: [&str; 26] = [
-    "Failsafe activated: entering Hold for 0 seconds",
-    "Failsafe activated: entering Hold for 1 seconds",
-    "Failsafe activated: entering Hold for 2 seconds",
-    "Failsafe activated: entering Hold for 3 seconds",
-    "Failsafe activated: entering Hold for 4 seconds",
-    "Failsafe activated: entering Hold for 5 seconds",
-    "Failsafe activated: entering Hold for 6 seconds",
-    "Failsafe activated: entering Hold for 7 seconds",
-    "Failsafe activated: entering Hold for 8 seconds",
-    "Failsafe activated: entering Hold for 9 seconds",
-    "Failsafe activated: entering Hold for 10 seconds",
-    "Failsafe activated: entering Hold for 11 seconds",
-    "Failsafe activated: entering Hold for 12 seconds",
-    "Failsafe activated: entering Hold for 13 seconds",
-    "Failsafe activated: entering Hold for 14 seconds",
-    "Failsafe activated: entering Hold for 15 seconds",
-    "Failsafe activated: entering Hold for 16 seconds",
-    "Failsafe activated: entering Hold for 17 seconds",
-    "Failsafe activated: entering Hold for 18 seconds",
-    "Failsafe activated: entering Hold for 19 seconds",
-    "Failsafe activated: entering Hold for 20 seconds",
-    "Failsafe activated: entering Hold for 21 seconds",
-    "Failsafe activated: entering Hold for 22 seconds",
-    "Failsafe activated: entering Hold for 23 seconds",
-    "Failsafe activated: entering Hold for 24 seconds",
-    "Failsafe activated: entering Hold for 25 seconds",
-];
+/// The RC-loss failsafe's delay texts (COM_FAIL_ACT_T rounded to whole seconds, at most 25):
+/// the same texts as every other failsafe's.
+use super::failsafe::HOLD_FOR as HOLD_DELAY_TEXTS;
 
 /// The sticks, as PX4's `manual_control_setpoint` has them (throttle kept 0..1).
 #[derive(Debug, Clone, Copy, PartialEq)]
