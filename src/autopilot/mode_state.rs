@@ -28,6 +28,10 @@ pub enum ReturnPhase {
 pub struct TakeoffState {
     /// Target height above home (m).
     pub height_m: f64,
+    /// Where to go once at that height (m, NWU about home): a DO_REPOSITION received on the
+    /// ground (PX4 takes off towards it), `None` for a plain takeoff (hold above the lift-off
+    /// point).
+    pub goal_m: Option<nalgebra::Vector3<f64>>,
 }
 
 /// Return's data.
@@ -66,7 +70,18 @@ pub enum ModeState {
 impl ModeState {
     /// Takeoff to `height_m` above home.
     pub fn takeoff(height_m: f64) -> Self {
-        ModeState::Takeoff(TakeoffState { height_m })
+        ModeState::Takeoff(TakeoffState {
+            height_m,
+            goal_m: None,
+        })
+    }
+
+    /// Takeoff to `height_m` above home, then to `goal_m` (NWU about home).
+    pub fn takeoff_to(height_m: f64, goal_m: nalgebra::Vector3<f64>) -> Self {
+        ModeState::Takeoff(TakeoffState {
+            height_m,
+            goal_m: Some(goal_m),
+        })
     }
 
     /// Return, from its first phase.

@@ -350,11 +350,11 @@ param_table! {
     FlwTgtAltM => "FLW_TGT_ALT_M", Int, 0, 0, 2, "", false, "Follow target: altitude mode", long_description = "0 2D tracking at a fixed height above home, 1 2D tracking with terrain, 2 3D tracking of the target's altitude.", stored_only = true;
     FlwTgtMaxVel => "FLW_TGT_MAX_VEL", Real, 5.0, 0.0, 20.0, "m/s", false, "Follow target: largest orbital speed when the follow angle changes", stored_only = true;
     MpcXyP => "MPC_XY_P", Real, 0.95, 0.0, 2.0, "1/s", false, "Horizontal position proportional gain (this vehicle's position loop is CHADC's: CTL_*)", stored_only = true;
-    MpcXyTrajP => "MPC_XY_TRAJ_P", Real, 0.5, 0.1, 1.0, "", false, "Share of MPC_ACC_HOR used for the speed limit at waypoint corners", stored_only = true;
+    MpcXyTrajP => "MPC_XY_TRAJ_P", Real, 0.5, 0.1, 1.0, "", false, "Share of MPC_ACC_HOR used for the speed limit at pass-through waypoint corners (read when a mission is loaded)";
     MpcXyErrMax => "MPC_XY_ERR_MAX", Real, 2.0, 0.1, 10.0, "m", false, "Tracking error above which the trajectory slows down", stored_only = true;
     MpcZVAutoUp => "MPC_Z_V_AUTO_UP", Real, 3.0, 0.5, 8.0, "m/s", false, "Climb speed in auto modes", stored_only = true;
     MpcZVAutoDn => "MPC_Z_V_AUTO_DN", Real, 1.5, 0.5, 4.0, "m/s", false, "Descent speed in auto modes", stored_only = true;
-    MpcYawMode => "MPC_YAW_MODE", Int, 0, 0, 4, "", false, "Heading in missions", long_description = "0 towards the waypoint, 1 towards home, 2 away from home, 3 along the trajectory, 4 towards the waypoint, yaw first.", stored_only = true;
+    MpcYawMode => "MPC_YAW_MODE", Int, 0, 0, 4, "", false, "Heading on mission legs (read when a mission is loaded)", long_description = "0 towards the waypoint, 1 towards home, 2 away from home, 3 along the trajectory, 4 towards the waypoint, yaw first.";
     MpcPosMode => "MPC_POS_MODE", Int, 4, 0, 4, "", false, "Position mode stick mapping: 0 direct velocity, 3 smoothed velocity, 4 acceleration based", stored_only = true;
     MpcVelManual => "MPC_VEL_MANUAL", Real, 10.0, 3.0, 20.0, "m/s", false, "Largest horizontal speed in Position mode", stored_only = true;
     MpcAccHorMax => "MPC_ACC_HOR_MAX", Real, 5.0, 2.0, 15.0, "m/s^2", false, "Largest horizontal acceleration in Position mode", stored_only = true;
@@ -376,8 +376,8 @@ param_table! {
     McAcroRMax => "MC_ACRO_R_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest roll rate", stored_only = true;
     McAcroPMax => "MC_ACRO_P_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest pitch rate", stored_only = true;
     McAcroYMax => "MC_ACRO_Y_MAX", Real, 100.0, 0.0, 1800.0, "deg/s", false, "Acro: largest yaw rate", stored_only = true;
-    NavAccRad => "NAV_ACC_RAD", Real, 2.0, 0.05, 200.0, "m", false, "Default waypoint acceptance radius (PX4 SITL starts with 2)", stored_only = true;
-    NavMcAltRad => "NAV_MC_ALT_RAD", Real, 0.8, 0.05, 200.0, "m", false, "Vertical waypoint acceptance radius", stored_only = true;
+    NavAccRad => "NAV_ACC_RAD", Real, 2.0, 0.05, 200.0, "m", false, "Default waypoint acceptance radius (PX4 SITL starts with 2; read when a mission is loaded)";
+    NavMcAltRad => "NAV_MC_ALT_RAD", Real, 0.8, 0.05, 200.0, "m", false, "Vertical waypoint acceptance radius (read when a mission is loaded)";
     MisYawErr => "MIS_YAW_ERR", Real, 12.0, 0.0, 90.0, "deg", false, "Heading error accepted at a waypoint", stored_only = true;
     MisDist1wp => "MIS_DIST_1WP", Real, 900.0, -1.0, 10000.0, "m", false, "Largest distance from home to the first waypoint (-1: no limit)", stored_only = true;
     Ekf2HgtRef => "EKF2_HGT_REF", Int, 1, 0, 3, "", false, "Height reference: 0 barometer, 1 GNSS, 2 range sensor, 3 vision (flight uses the true state)", stored_only = true;

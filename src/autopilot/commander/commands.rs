@@ -46,7 +46,7 @@ impl Autopilot {
                 speed_mps,
                 yaw_ned_rad,
                 target,
-            } => self.reposition(speed_mps, yaw_ned_rad, target),
+            } => self.reposition(speed_mps, yaw_ned_rad, target, params),
             VehicleCommand::ChangeSpeed { kind, speed_mps } => {
                 self.change_speed(kind, speed_mps, params)
             }
@@ -185,7 +185,18 @@ impl Autopilot {
                 ModeState::takeoff(height_m)
             }
             FlightMode::Position => ModeState::Position,
-            FlightMode::Hold => ModeState::Hold,
+            FlightMode::Hold => {
+                if let (super::Phase::Spool { .. }, ModeState::Takeoff(t)) =
+                    (self.phase, *self.mode.state())
+                {
+                    // Hold in the spool-up does not cancel the takeoff (PX4 is off the ground
+                    // by then): it lifts off, climbs to the takeoff height and holds there.
+                    self.change_mode(ModeState::Hold, Entry::Fresh, None);
+                    self.liftoff_hold_m = Some(t.height_m);
+                    return CommandOutcome::ACCEPTED;
+                }
+                ModeState::Hold
+            }
             FlightMode::Land => ModeState::Land,
         };
         if mode == self.mode() && mode != FlightMode::Return {
@@ -201,13 +212,22 @@ impl Autopilot {
         speed_mps: Option<f64>,
         yaw_ned_rad: Option<f64>,
         target: GlobalTarget,
+        params: &ParamTable,
     ) -> CommandOutcome {
-        if !self.airborne() {
-            return CommandOutcome::rejected("Reposition rejected: not flying");
+        let on_ground = !self.airborne();
+        if on_ground && !self.armed {
+            return CommandOutcome::rejected("Reposition rejected: disarmed");
+        }
+        if on_ground && self.crashed {
+            return CommandOutcome::denied("Reposition denied: vehicle crashed");
         }
         // NaN coordinates keep the current position (where the vehicle can stop), as PX4 does;
         // all NaN is QGC's "pause": stop here.
-        let base_nwu = self.refgen.braking_point();
+        let base_nwu = if on_ground {
+            self.view.pos_m
+        } else {
+            self.refgen.braking_point()
+        };
         let base = frames::ned_to_geodetic(&self.home, frames::nwu_to_ned(base_nwu));
         let alt_amsl = match (target.alt_m, target.alt_ref) {
             (Some(a), AltitudeRef::Amsl) => a,
@@ -234,7 +254,23 @@ impl Autopilot {
         {
             self.speed_xy_override_mps = Some(s);
         }
-        // Hold at the target set here (not at a braking point).
+        if on_ground {
+            // PX4 takes a reposition armed on the ground: it takes off, climbs to the target's
+            // height (MIS_TAKEOFF_ALT for a target on the ground) and flies there.
+            let climb_m = if goal_nwu.z >= 1.0 {
+                goal_nwu.z
+            } else {
+                params.f(Param::MisTakeoffAlt)
+            };
+            if let Some(y) = yaw_ned_rad {
+                self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
+            }
+            let goal = Vector3::new(goal_nwu.x, goal_nwu.y, climb_m);
+            self.change_mode(ModeState::takeoff_to(climb_m, goal), Entry::Fresh, None);
+            return CommandOutcome::ACCEPTED;
+        }
+        // Hold at the target set here (not at a braking point); during a takeoff the target
+        // wins.
         self.change_mode(ModeState::Hold, Entry::KeepTarget, None);
         self.refgen
             .set_position_target(Vector3::new(goal_nwu.x, goal_nwu.y, goal_nwu.z.max(0.0)));

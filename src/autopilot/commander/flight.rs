@@ -12,13 +12,20 @@ use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
 use crate::autopilot::mode_state::{Entry, ModeState, ReturnPhase};
 use crate::autopilot::params::{Param, ParamTable};
-use crate::control::reference::ReferenceLimits;
+use crate::control::reference::{PassThrough, ReferenceLimits};
 use crate::frames;
 
 impl Autopilot {
     /// Set the reference target for the current mode, on entering it in the air.
     fn enter_mode_airborne(&mut self, params: &ParamTable) {
         match *self.mode.state() {
+            ModeState::Hold if self.liftoff_hold_m.is_some() => {
+                // Hold asked for in the spool-up: finish the takeoff, then hold.
+                let h = self.liftoff_hold_m.take().unwrap_or(0.0);
+                let here = self.refgen.braking_point();
+                self.refgen
+                    .set_position_target(Vector3::new(here.x, here.y, h.max(here.z)));
+            }
             ModeState::Position | ModeState::Hold => self.refgen.brake(),
             ModeState::Mission(_) | ModeState::Land => {}
             ModeState::Takeoff(t) => {
@@ -85,6 +92,7 @@ impl Autopilot {
     pub(super) fn wants_takeoff(&self) -> bool {
         match self.mode.state() {
             ModeState::Takeoff(_) => true,
+            ModeState::Hold => self.liftoff_hold_m.is_some(),
             ModeState::Mission(m) => m
                 .setpoint
                 .is_some_and(|sp| sp.kind == SetpointKind::Takeoff),
@@ -103,7 +111,7 @@ impl Autopilot {
             self.enter_mode_airborne(params);
         }
         match *self.mode.state() {
-            ModeState::Takeoff(_) => {
+            ModeState::Takeoff(t) => {
                 if self.refgen.settled() {
                     // The reference is there; say what the vehicle did.
                     let short_m = self.refgen.current().pos_m.z - view.pos_m.z;
@@ -113,6 +121,10 @@ impl Autopilot {
                             Entry::KeepTarget,
                             Some((Severity::Info, "Takeoff complete: holding")),
                         );
+                        if let Some(goal) = t.goal_m {
+                            // A reposition taken on the ground: on to its target.
+                            self.refgen.set_position_target(goal);
+                        }
                     } else if view.on_ground || view.pos_m.z < LIFTOFF_CLEARANCE_M {
                         self.change_mode(
                             ModeState::Land,
@@ -170,15 +182,25 @@ impl Autopilot {
             }
             ModeState::Mission(m) => {
                 if let Some(sp) = m.setpoint {
-                    let target = frames::ned_to_nwu(sp.pos_ned_m);
+                    let above_ground = |ned: Vector3<f64>| {
+                        let p = frames::ned_to_nwu(ned);
+                        Vector3::new(p.x, p.y, p.z.max(0.0))
+                    };
+                    let target = above_ground(sp.pos_ned_m);
                     if sp.kind == SetpointKind::Land {
                         self.descend(view, params);
+                    } else if let Some(pass) = sp.pass {
+                        // Fly through: on to the next waypoint at the corner speed.
+                        self.refgen.set_path(
+                            target,
+                            Some(PassThrough {
+                                next_m: above_ground(pass.next_ned_m),
+                                speed_mps: pass.speed_mps,
+                                accept_m: sp.acceptance_radius_m,
+                            }),
+                        );
                     } else {
-                        self.refgen.set_position_target(Vector3::new(
-                            target.x,
-                            target.y,
-                            target.z.max(0.0),
-                        ));
+                        self.refgen.set_position_target(target);
                     }
                     if sp.yaw_ned_rad.is_finite() {
                         self.refgen
@@ -202,6 +224,14 @@ impl Autopilot {
             yaw_ned_rad: frames::yaw_paper_to_ned(view.yaw_rad),
             landed: !self.airborne(),
         };
+        if let Some(sp) = self.mission_setpoint()
+            && sp.pass.is_some()
+        {
+            let p = frames::ned_to_nwu(sp.pos_ned_m);
+            if self.refgen.passed(Vector3::new(p.x, p.y, p.z.max(0.0))) {
+                self.mission.reference_passed();
+            }
+        }
         let setpoint = self.mission.update(view.time_us, &snapshot);
         if let Some(m) = self.mode.mission_mut() {
             m.setpoint = setpoint;

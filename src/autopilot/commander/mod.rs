@@ -35,9 +35,13 @@ mod tests;
 
 /// Below this height a landing descends at MPC_LAND_SPEED (m), PX4's MPC_LAND_ALT2-like.
 const LAND_SLOW_HEIGHT_M: f64 = 5.0;
-/// The open-loop spool-up ramps thrust up to this fraction of hover thrust while waiting for
-/// lift-off, and engages the controller at lift-off, or after this many spool-up times.
+/// The open-loop spool-up ramps thrust to hover thrust over COM_SPOOLUP_TIME, then within
+/// [`LIFTOFF_RAMP_S`] up to this fraction of it while waiting for lift-off, and engages the
+/// controller at lift-off, or after this many spool-up times.
 const LIFTOFF_THRUST_FRAC: f64 = 1.2;
+/// Past hover thrust the spool-up steps up to [`LIFTOFF_THRUST_FRAC`] this fast (s): the
+/// vehicle is 5 cm clear about 0.25 s after the spool-up (PX4 climbs right after it).
+const LIFTOFF_RAMP_S: f64 = 0.1;
 const LIFTOFF_TIMEOUT_FRAC: f64 = 1.5;
 /// Height at which the vehicle counts as lifted off (m): far enough that the engagement
 /// transient does not set it back down.
@@ -107,6 +111,10 @@ pub struct Autopilot {
     mission: MissionExecutor,
     motor_failed: [bool; 4],
     crashed: bool,
+    /// A Hold asked for while a takeoff was spooling up: the takeoff goes on to this height
+    /// (m above home), then the vehicle holds there (MAVSDK's goto_location switches to Hold
+    /// right after takeoff(); on PX4 that does not cancel the takeoff).
+    liftoff_hold_m: Option<f64>,
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
     events: EventQueue,
@@ -132,6 +140,7 @@ impl Autopilot {
             mission: MissionExecutor::new(ExecConfig::default(), home),
             motor_failed: [false; 4],
             crashed: false,
+            liftoff_hold_m: None,
             view: VehicleView::default(),
             events: EventQueue::new(),
         }
@@ -225,6 +234,7 @@ impl Autopilot {
         entry: Entry,
         announce: Option<(Severity, &'static str)>,
     ) {
+        self.liftoff_hold_m = None;
         let t = self.mode.change(to, entry, &mut self.events);
         if t.from.mode() == FlightMode::Mission && to.mode() != FlightMode::Mission {
             self.mission.pause();
@@ -263,6 +273,10 @@ impl Autopilot {
             max_speed_mps: params.f(Param::MpcXyVelMax),
             rtl_return_alt_m: params.f(Param::RtlReturnAlt),
             implicit_takeoff_alt_m: params.f(Param::MisTakeoffAlt),
+            default_acceptance_radius_m: params.f(Param::NavAccRad),
+            alt_acceptance_m: params.f(Param::NavMcAltRad),
+            corner_acc_mps2: params.f(Param::MpcXyTrajP) * params.f(Param::MpcAccHor),
+            yaw_mode: params.i(Param::MpcYawMode),
             ..ExecConfig::default()
         };
         self.mission = MissionExecutor::new(config, self.home);
@@ -303,6 +317,7 @@ impl Autopilot {
     }
 
     fn disarm(&mut self, why: &'static str) {
+        self.liftoff_hold_m = None;
         self.set_armed(false);
         self.phase = Phase::Ground {
             since_us: self.now_us(),
@@ -345,7 +360,9 @@ impl Autopilot {
                 // as a real autopilot's integrators would.
                 let lifted = !view.on_ground && view.pos_m.z >= LIFTOFF_CLEARANCE_M;
                 if !lifted && frac < LIFTOFF_TIMEOUT_FRAC && self.wants_takeoff() {
-                    let u1 = view.hover_thrust_n * frac.clamp(0.0, LIFTOFF_THRUST_FRAC);
+                    let past_s = (elapsed_s - spool_s).max(0.0);
+                    let extra = (LIFTOFF_THRUST_FRAC - 1.0) * (past_s / LIFTOFF_RAMP_S).min(1.0);
+                    let u1 = view.hover_thrust_n * (frac.clamp(0.0, 1.0) + extra);
                     return DriveRequest::Open([u1, 0.0, 0.0, 0.0]);
                 }
                 if !self.wants_takeoff() {
@@ -355,10 +372,12 @@ impl Autopilot {
                     };
                     return DriveRequest::Idle;
                 }
-                // Engage: the reference starts where the vehicle is, at rest.
+                // Engage: the reference starts where the vehicle is, moving as it moves (the
+                // spool-up has it climbing already: no dip at engagement).
                 self.phase = Phase::Airborne;
-                self.refgen.reset(view.pos_m, view.yaw_rad);
                 self.refgen.set_limits(self.limits(params));
+                let climb = Vector3::new(0.0, 0.0, view.vel_mps.z.max(0.0));
+                self.refgen.reset_moving(view.pos_m, climb, view.yaw_rad);
                 self.mode.reenter();
                 self.land_detector.reset();
                 if lifted {

@@ -726,3 +726,227 @@ fn resting_on_the_ground_at_the_setpoint_is_no_landing_until_a_setpoint_descends
     assert_eq!(s.ap.landed_state(), LandedState::OnGround);
     assert!(s.texts().contains(&"Landing detected"));
 }
+
+fn goto_north(north_m: f64, height_m: f64) -> VehicleCommand {
+    let goal = frames::ned_to_geodetic(&Geodetic::default(), Vector3::new(north_m, 0.0, -height_m));
+    VehicleCommand::Reposition {
+        speed_mps: None,
+        yaw_ned_rad: None,
+        target: GlobalTarget {
+            lat_deg: Some(goal.lat_deg),
+            lon_deg: Some(goal.lon_deg),
+            alt_m: Some(goal.alt_amsl_m),
+            alt_ref: AltitudeRef::Amsl,
+        },
+    }
+}
+
+/// The time (s, from now) until the vehicle first reaches `height_m`, running at most `max_s`.
+fn time_to_height(s: &mut Script, height_m: f64, max_s: f64) -> Option<f64> {
+    for k in 0..(max_s / 0.01) as usize {
+        s.run(0.01);
+        if s.view.pos_m.z >= height_m {
+            return Some((k + 1) as f64 * 0.01);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_reposition_armed_on_the_ground_takes_off_climbs_to_its_height_and_flies_there() {
+    let mut s = Script::new();
+    arm(&mut s);
+    assert_eq!(s.cmd(goto_north(20.0, 10.0)), CommandResult::Accepted);
+    assert_eq!(s.ap.mode(), FlightMode::Takeoff);
+    // Vertical first: level until the target height.
+    let mut max_north_below_9 = 0.0f64;
+    for _ in 0..2000 {
+        s.run(0.01);
+        if s.view.pos_m.z < 9.0 {
+            max_north_below_9 = max_north_below_9.max(s.view.pos_m.x.abs());
+        }
+    }
+    assert!(max_north_below_9 < 0.05, "{max_north_below_9}");
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+    assert!(
+        (s.view.pos_m - Vector3::new(20.0, 0.0, 10.0)).norm() < 0.05,
+        "{:?}",
+        s.view.pos_m
+    );
+    // Disarmed on the ground it is still refused.
+    let mut s = Script::new();
+    assert_eq!(
+        s.cmd(goto_north(20.0, 10.0)),
+        CommandResult::TemporarilyRejected
+    );
+}
+
+#[test]
+fn hold_in_the_spool_up_does_not_cancel_the_takeoff_and_a_goto_after_it_flies_there() {
+    // MAVSDK's goto.py: takeoff(), Hold about 1 s later, then goto_location.
+    let mut s = Script::new();
+    arm(&mut s);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    s.run(0.5);
+    assert!(!s.ap.airborne(), "still spooling");
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Hold)),
+        CommandResult::Accepted
+    );
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+    s.run(10.0);
+    assert!(s.ap.armed() && s.ap.airborne(), "the takeoff went on");
+    assert!(
+        (s.view.pos_m.z - 2.5).abs() < 0.05,
+        "holds at MIS_TAKEOFF_ALT: {:?}",
+        s.view.pos_m
+    );
+    assert_eq!(s.cmd(goto_north(20.0, 10.0)), CommandResult::Accepted);
+    s.run(15.0);
+    assert!((s.view.pos_m - Vector3::new(20.0, 0.0, 10.0)).norm() < 0.05);
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+}
+
+#[test]
+fn a_reposition_during_the_takeoff_climb_wins_over_the_takeoff() {
+    let mut s = Script::new();
+    arm(&mut s);
+    s.params.set(Param::MisTakeoffAlt, 10.0).ok();
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    assert!(time_to_height(&mut s, 4.4, 10.0).is_some());
+    assert_eq!(s.ap.mode(), FlightMode::Takeoff);
+    assert_eq!(s.cmd(goto_north(20.0, 10.0)), CommandResult::Accepted);
+    // Also on the ground, during the spool-up: the target comes with the takeoff.
+    s.run(20.0);
+    assert!(
+        (s.view.pos_m - Vector3::new(20.0, 0.0, 10.0)).norm() < 0.05,
+        "{:?}",
+        s.view.pos_m
+    );
+    let mut s = Script::new();
+    arm(&mut s);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    s.run(0.3);
+    assert_eq!(s.cmd(goto_north(15.0, 6.0)), CommandResult::Accepted);
+    s.run(20.0);
+    assert!((s.view.pos_m - Vector3::new(15.0, 0.0, 6.0)).norm() < 0.05);
+}
+
+#[test]
+fn takeoff_reaches_2_5_m_within_3_7_s_of_the_command_on_a_perfect_tracker() {
+    let mut s = Script::new();
+    arm(&mut s);
+    s.params.set(Param::MisTakeoffAlt, 10.0).ok();
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    let t25 = time_to_height(&mut s, 2.5, 10.0).unwrap_or(f64::NAN);
+    let t10 = t25 + time_to_height(&mut s, 9.9, 20.0).unwrap_or(f64::NAN);
+    // Spool-up (COM_SPOOLUP_TIME 1 s) and lift-off, then MPC_TKO_SPEED 1.5 m/s.
+    assert!(t25 < 3.7, "2.5 m after {t25} s");
+    assert!(t10 < 9.0, "9.9 m after {t10} s");
+}
+
+/// A MAVSDK-style waypoint: NAV_WAYPOINT at (north, east) 10 m up, hold `hold_s`; MAVSDK's
+/// acceptance radius: 3 m fly-through, 1 m otherwise.
+fn mavsdk_wp(north_m: f64, east_m: f64, hold_s: f32) -> MissionItem {
+    let g = frames::ned_to_geodetic(&Geodetic::default(), Vector3::new(north_m, east_m, 0.0));
+    MissionItem {
+        command: 16,
+        frame: 3,
+        params: [hold_s, if hold_s > 0.0 { 1.0 } else { 3.0 }, 0.0, f32::NAN],
+        x: (g.lat_deg * 1e7).round() as i32,
+        y: (g.lon_deg * 1e7).round() as i32,
+        z: 10.0,
+        autocontinue: 1,
+        current: 0,
+    }
+}
+
+/// Fly the loaded mission from the ground; per step (mission seq, horizontal speed).
+fn fly_mission(s: &mut Script, seconds: f64) -> Vec<(u16, f64)> {
+    arm(s);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Mission)),
+        CommandResult::Accepted
+    );
+    (0..(seconds / 0.01) as usize)
+        .map(|_| {
+            s.run(0.01);
+            (s.ap.mission_progress().0, s.view.vel_mps.xy().norm())
+        })
+        .collect()
+}
+
+#[test]
+fn a_straight_fly_through_mission_keeps_cruise_speed_between_items() {
+    // PX4's test_straight_mission: five fly-through waypoints 20 m apart, > 4 m/s to item 2.
+    let mut s = Script::new();
+    let items: Vec<_> = (0..5)
+        .map(|i| mavsdk_wp(20.0 * f64::from(i), 0.0, 0.0))
+        .collect();
+    s.ap.load_mission(&items, &s.params);
+    let track = fly_mission(&mut s, 60.0);
+    let to_2: Vec<f64> = track
+        .iter()
+        .filter(|(seq, _)| *seq == 2)
+        .map(|t| t.1)
+        .collect();
+    assert!(!to_2.is_empty());
+    let slowest = to_2.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(slowest > 4.5, "slowest {slowest} m/s on the way to item 2");
+    assert_eq!(s.ap.mode(), FlightMode::Hold, "mission complete");
+    assert!(
+        (s.view.pos_m - Vector3::new(80.0, 0.0, 10.0)).norm() < 0.5,
+        "{:?}",
+        s.view.pos_m
+    );
+}
+
+#[test]
+fn a_right_angle_slows_to_the_corner_speed_and_a_hold_time_stops() {
+    let mut s = Script::new();
+    let items = [
+        mavsdk_wp(0.0, 0.0, 0.0),
+        mavsdk_wp(40.0, 0.0, 0.0),
+        mavsdk_wp(40.0, 40.0, 0.0),
+    ];
+    s.ap.load_mission(&items, &s.params);
+    let track = fly_mission(&mut s, 60.0);
+    // Around the corner (item 1 reached, item 2 current) the speed dips to about PX4's corner
+    // speed sqrt(0.5 * 3 * 3 * tan 45) = 2.1 m/s, not to a stop.
+    let corner_min = track
+        .iter()
+        .filter(|(seq, _)| *seq == 2)
+        .map(|t| t.1)
+        .take(300)
+        .fold(f64::INFINITY, f64::min);
+    assert!(corner_min > 1.2 && corner_min < 3.0, "{corner_min}");
+    // With a hold time (MAVSDK's not-fly-through 0.5 s) the vehicle stops at the waypoint.
+    let mut s = Script::new();
+    let items = [
+        mavsdk_wp(0.0, 0.0, 0.0),
+        mavsdk_wp(40.0, 0.0, 0.5),
+        mavsdk_wp(40.0, 40.0, 0.5),
+    ];
+    s.ap.load_mission(&items, &s.params);
+    let track = fly_mission(&mut s, 60.0);
+    let stop_min = track
+        .iter()
+        .filter(|(seq, _)| *seq == 2)
+        .map(|t| t.1)
+        .take(100)
+        .fold(f64::INFINITY, f64::min);
+    // Reached 1 m short, then held 0.5 s: nearly stopped (2.1 m/s through the same corner).
+    assert!(stop_min < 0.5, "{stop_min}");
+}

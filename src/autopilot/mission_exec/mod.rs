@@ -74,6 +74,12 @@ pub struct ExecConfig {
     /// Climb before the first leg when a mission starts on the ground without a TAKEOFF item
     /// (PX4 MIS_TAKEOFF_ALT, m above home).
     pub implicit_takeoff_alt_m: f64,
+    /// The acceleration a corner at a pass-through waypoint is planned with (PX4
+    /// MPC_XY_TRAJ_P * MPC_ACC_HOR, m/s^2).
+    pub corner_acc_mps2: f64,
+    /// Heading on the legs (PX4 MPC_YAW_MODE): 0 and 4 towards the waypoint, 1 towards home,
+    /// 2 away from home, 3 along the trajectory.
+    pub yaw_mode: i32,
 }
 
 impl Default for ExecConfig {
@@ -86,6 +92,8 @@ impl Default for ExecConfig {
             rtl_return_alt_m: 30.0,
             yaw_acceptance_rad: 5f64.to_radians(),
             implicit_takeoff_alt_m: 2.5,
+            corner_acc_mps2: 0.5 * 3.0,
+            yaw_mode: 0,
         }
     }
 }
@@ -127,6 +135,18 @@ pub struct MissionSetpoint {
     pub hold_s: f64,
     /// Acceptance radius of the item (m).
     pub acceptance_radius_m: f64,
+    /// A waypoint without hold time is flown through: where the vehicle goes on to and the
+    /// speed it passes at (PX4's corner speed from the angle of the legs).
+    pub pass: Option<PassNext>,
+}
+
+/// The continuation of a pass-through waypoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassNext {
+    /// The next waypoint, relative to home, NED (m).
+    pub next_ned_m: Vector3<f64>,
+    /// The speed to pass the waypoint at (m/s).
+    pub speed_mps: f64,
 }
 
 /// MISSION_STATE as the executor sees it.
@@ -251,6 +271,8 @@ struct ActiveItem {
     acceptance_m: f64,
     /// None = hold forever after arrival.
     hold_s: Option<f64>,
+    /// Where the leg started (the vehicle when the item became active), NED (m).
+    from_ned_m: Vector3<f64>,
 }
 
 /// Bound on instantaneous items (DO_*, skips, jumps) processed in one update.
@@ -284,6 +306,8 @@ pub struct MissionExecutor {
     end: Option<EndAction>,
     last_reached: Option<u16>,
     events: Vec<ExecEvent>,
+    /// The autopilot's reference has flown through the active pass-through waypoint.
+    passed: bool,
 }
 
 impl MissionExecutor {
@@ -305,6 +329,7 @@ impl MissionExecutor {
             end: None,
             last_reached: None,
             events: Vec::new(),
+            passed: false,
         }
     }
 
@@ -523,6 +548,7 @@ impl MissionExecutor {
             speed_mps: self.speed_mps,
             hold_s: f64::INFINITY,
             acceptance_radius_m: self.config.default_acceptance_radius_m,
+            pass: None,
         }
     }
 
@@ -536,7 +562,13 @@ impl MissionExecutor {
         if let Some(yaw) = yaw_ned_rad {
             return yaw;
         }
-        let d = target - vehicle.pos_ned_m;
+        let d = match self.config.yaw_mode {
+            // Towards home / away from home (home is the origin).
+            1 => -vehicle.pos_ned_m,
+            2 => vehicle.pos_ned_m,
+            // Towards the waypoint; along the trajectory is the same on a straight leg.
+            _ => target - vehicle.pos_ned_m,
+        };
         if d.x.hypot(d.y) > 1.0 {
             d.y.atan2(d.x)
         } else {
@@ -747,7 +779,9 @@ impl MissionExecutor {
                 Hold::Forever => None,
                 Hold::Exactly(h) => Some(h),
             },
+            from_ned_m: vehicle.pos_ned_m,
         };
+        self.passed = false;
         if leg.nav == Nav::Position && vehicle.landed {
             // PX4: a mission started on the ground without a TAKEOFF first climbs vertically
             // to MIS_TAKEOFF_ALT, then flies the leg.
@@ -777,7 +811,12 @@ impl MissionExecutor {
                 let arrived = match a.nav {
                     // LAND approaches horizontally at the current altitude.
                     Nav::Land => (a.target_ned_m.xy() - pos.xy()).norm() <= a.acceptance_m,
-                    _ => (a.target_ned_m - pos).norm() <= a.acceptance_m,
+                    // A pass-through waypoint is also done once the reference turned for the
+                    // next one inside its acceptance radius (the vehicle trails it).
+                    _ => {
+                        (a.target_ned_m - pos).norm() <= a.acceptance_m
+                            || (std::mem::take(&mut self.passed) && self.pass_next(&a).is_some())
+                    }
                 };
                 if arrived {
                     if a.nav == Nav::Land {
@@ -875,7 +914,65 @@ impl MissionExecutor {
             speed_mps: self.speed_mps,
             hold_s: a.hold_s.unwrap_or(f64::INFINITY),
             acceptance_radius_m: a.acceptance_m,
+            pass: if a.phase == Phase::Approach {
+                self.pass_next(a)
+            } else {
+                None
+            },
         }
+    }
+}
+
+impl MissionExecutor {
+    /// The autopilot's reference flew through the active pass-through waypoint: it counts as
+    /// reached at the next update.
+    pub fn reference_passed(&mut self) {
+        self.passed = true;
+    }
+
+    /// The continuation of `a` if it is flown through: a waypoint without hold time whose next
+    /// navigation item (past speed changes and skipped items) is a point to fly to. The pass
+    /// speed is PX4's corner speed for the angle between the legs.
+    fn pass_next(&self, a: &ActiveItem) -> Option<PassNext> {
+        use MissionCommand as C;
+        if a.nav != Nav::Position || a.hold_s != Some(0.0) {
+            return None;
+        }
+        let next = self
+            .plan
+            .iter()
+            .skip(usize::from(a.seq) + 1)
+            .take(MAX_INSTANT_STEPS)
+            .find_map(|item| match item.command {
+                C::ChangeSpeed(_) | C::Other(_) => None,
+                C::Waypoint { position, .. }
+                | C::PlainWaypoint { position }
+                | C::LoiterTime { position, .. }
+                | C::LoiterUnlimited { position, .. } => Some(Some(position)),
+                _ => Some(None),
+            })
+            .flatten()?;
+        let next_ned_m = next.ned_m(&self.home);
+        if !next_ned_m.iter().all(|c| c.is_finite()) {
+            return None;
+        }
+        let inbound = a.target_ned_m - a.from_ned_m;
+        let outbound = next_ned_m - a.target_ned_m;
+        let angle = if inbound.norm() < 1e-6 || outbound.norm() < 1e-6 {
+            std::f64::consts::PI
+        } else {
+            let c = (inbound.dot(&outbound) / (inbound.norm() * outbound.norm())).clamp(-1.0, 1.0);
+            std::f64::consts::PI - c.acos()
+        };
+        Some(PassNext {
+            next_ned_m,
+            speed_mps: crate::control::reference::corner_speed(
+                angle,
+                a.acceptance_m,
+                self.config.corner_acc_mps2,
+                self.speed_mps,
+            ),
+        })
     }
 }
 
