@@ -37,6 +37,19 @@ pub struct OffboardTarget {
     pub yaw_rad: Option<f64>,
     /// Yaw rate (rad/s, paper frame), used when no heading is given.
     pub yaw_rate_radps: Option<f64>,
+    /// A body-frame (MAV_FRAME_BODY_NED) velocity as sent (m/s, forward-right-down): re-resolved
+    /// with the heading every tick ([`body_to_nwu`]).
+    pub body_vel_frd_mps: Option<Vector3<f64>>,
+}
+
+/// A forward-right-down velocity at paper heading `yaw_rad`, in the paper frame (NWU).
+pub fn body_to_nwu(body_frd: Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
+    let (s, c) = frames::yaw_paper_to_ned(yaw_rad).sin_cos();
+    frames::ned_to_nwu(Vector3::new(
+        c * body_frd.x - s * body_frd.y,
+        s * body_frd.x + c * body_frd.y,
+        body_frd.z,
+    ))
 }
 
 impl OffboardTarget {
@@ -119,6 +132,10 @@ pub fn resolve(
             .filter(|y| y.is_finite())
             .map(frames::yaw_ned_to_paper),
         yaw_rate_radps: sp.yaw_rate_ned_radps.filter(|y| y.is_finite()).map(|r| -r),
+        body_vel_frd_mps: match sp.frame {
+            OffboardFrame::BodyNed if sp.position.is_none() => sp.velocity_ned_mps,
+            _ => None,
+        },
     };
     // NaN components (keep the current one) compare false and pass.
     if let Some(p) = target.pos_m {
@@ -327,6 +344,7 @@ mod tests {
             vel_mps: vel.map(Vector3::from),
             yaw_rad: None,
             yaw_rate_radps: None,
+            body_vel_frd_mps: None,
         };
         assert!(t(Some([0.0, 0.0, 3.0]), None).wants_takeoff());
         assert!(!t(Some([0.0, 0.0, 0.4]), None).wants_takeoff(), "too low");
@@ -343,5 +361,24 @@ mod tests {
         assert!(!t(Some([0.0, 0.0, 0.2]), Some([0.0, 0.0, 1.0])).wants_takeoff());
         assert!(!t(None, None).wants_takeoff());
         assert!(!OffboardStream::new().wants_takeoff());
+    }
+
+    #[test]
+    fn a_body_velocity_is_kept_in_the_body_frame_and_resolved_with_any_heading() {
+        let body = OffboardSetpoint {
+            velocity_ned_mps: Some(Vector3::new(2.0, 0.0, 0.5)),
+            ..sp(OffboardFrame::BodyNed)
+        };
+        let v = view_at(Vector3::zeros(), -FRAC_PI_2);
+        let t = resolve(&body, &v, &Geodetic::default(), 0).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(t.body_vel_frd_mps, Some(Vector3::new(2.0, 0.0, 0.5)));
+        // Heading east (paper -pi/2): forward is NWU -y; heading north: NWU +x.
+        let east = body_to_nwu(Vector3::new(2.0, 0.0, 0.5), -FRAC_PI_2);
+        assert!((east - t.vel_mps.unwrap_or_default()).norm() < 1e-9);
+        let north = body_to_nwu(Vector3::new(2.0, 1.0, 0.5), 0.0);
+        assert!(
+            (north - Vector3::new(2.0, -1.0, -0.5)).norm() < 1e-9,
+            "{north:?}"
+        );
     }
 }

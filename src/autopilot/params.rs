@@ -268,6 +268,7 @@ param_table! {
     MpcTkoSpeed => "MPC_TKO_SPEED", Real, 1.5, 0.3, 5.0, "m/s", false, "Takeoff climb speed";
     MpcLandSpeed => "MPC_LAND_SPEED", Real, 0.7, 0.2, 3.0, "m/s", false, "Final landing descent speed";
     MpcYawrautoMax => "MPC_YAWRAUTO_MAX", Real, 45.0, 5.0, 360.0, "deg/s", false, "Yaw rate limit of the reference";
+    McYawrateMax => "MC_YAWRATE_MAX", Real, 200.0, 0.0, 1800.0, "deg/s", false, "Yaw rate limit in Offboard (a commanded yaw rate is followed up to this)";
     MisTakeoffAlt => "MIS_TAKEOFF_ALT", Real, 2.5, 0.5, 200.0, "m", false, "Takeoff altitude above home when the command gives none";
     RtlReturnAlt => "RTL_RETURN_ALT", Real, 30.0, 0.0, 300.0, "m", false, "Return altitude above home";
     ComOfLossT => "COM_OF_LOSS_T", Real, 1.0, 0.05, 60.0, "s", false, "Offboard: setpoint stream timeout (then Hold)";

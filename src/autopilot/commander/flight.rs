@@ -83,7 +83,12 @@ impl Autopilot {
             acc_up_mps2: params.f(Param::MpcAccUpMax),
             acc_down_mps2: params.f(Param::MpcAccDownMax),
             jerk_mps3: params.f(Param::MpcJerkAuto),
-            yaw_rate_radps: params.f(Param::MpcYawrautoMax).to_radians(),
+            yaw_rate_radps: match self.mode.state() {
+                // Offboard follows a commanded yaw rate up to the rate controller's limit.
+                ModeState::Offboard => params.f(Param::McYawrateMax),
+                _ => params.f(Param::MpcYawrautoMax),
+            }
+            .to_radians(),
         }
     }
 
@@ -168,6 +173,15 @@ impl Autopilot {
                 ReturnPhase::Descend => self.descend(view, params),
             },
             ModeState::Offboard => {
+                if let Some(body) = self.offboard.last().and_then(|o| o.body_vel_frd_mps) {
+                    // A body-frame velocity turns with the vehicle: resolved with the heading
+                    // of every tick, not only of its arrival (PX4 rotates it by the current yaw).
+                    self.refgen
+                        .set_velocity_target(crate::autopilot::offboard::body_to_nwu(
+                            body,
+                            view.yaw_rad,
+                        ));
+                }
                 if !self
                     .offboard
                     .fresh(view.time_us, params.f(Param::ComOfLossT))

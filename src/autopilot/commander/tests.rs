@@ -950,3 +950,56 @@ fn a_right_angle_slows_to_the_corner_speed_and_a_hold_time_stops() {
     // Reached 1 m short, then held 0.5 s: nearly stopped (2.1 m/s through the same corner).
     assert!(stop_min < 0.5, "{stop_min}");
 }
+
+#[test]
+fn body_velocity_offboard_turns_at_the_commanded_60_deg_s_and_moves_along_the_heading() {
+    // offboard_velocity_body.py: 2 m/s forward while yawing at 60 deg/s.
+    let mut s = Script::new();
+    arm(&mut s);
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: Some(5.0),
+        yaw_ned_rad: None,
+    });
+    s.run(10.0);
+    let body = OffboardSetpoint {
+        frame: OffboardFrame::BodyNed,
+        position: None,
+        velocity_ned_mps: Some(Vector3::new(2.0, 0.0, 0.0)),
+        yaw_ned_rad: None,
+        yaw_rate_ned_radps: Some(60f64.to_radians()),
+    };
+    assert_eq!(
+        s.cmd(VehicleCommand::Offboard(body)),
+        CommandResult::Accepted
+    );
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Offboard)),
+        CommandResult::Accepted
+    );
+    let mut worst_dir = 0.0f64;
+    let mut rates = Vec::new();
+    for k in 0..300 {
+        // 20 Hz setpoints, as MAVSDK streams them.
+        if k % 5 == 0 {
+            s.cmd(VehicleCommand::Offboard(body));
+        }
+        s.view.yaw_rad = s.ap.reference().yaw_rad;
+        s.run(0.01);
+        if k > 100 {
+            let r = s.ap.reference();
+            rates.push(-r.yaw_rate_radps.to_degrees());
+            // The velocity points along the heading (paper frame: forward = (cos, sin)).
+            let dir = r.vel_mps.y.atan2(r.vel_mps.x);
+            worst_dir = worst_dir.max(crate::control::reference::wrap_pi(dir - r.yaw_rad).abs());
+        }
+    }
+    let mean = rates.iter().sum::<f64>() / rates.len() as f64;
+    assert!((mean - 60.0).abs() < 6.0, "turns at {mean} deg/s");
+    // The velocity trails the heading by the reference's lag at 60 deg/s (about 48 deg here;
+    // PX4's is smaller: still to do).
+    assert!(
+        worst_dir.to_degrees() < 55.0,
+        "velocity {} deg off the heading",
+        worst_dir.to_degrees()
+    );
+}
