@@ -123,7 +123,13 @@ fn heartbeat_params_and_unknown_commands() {
     assert!(done.is_some(), "got {} of {count}", seen.len());
     assert_eq!(seen.iter().copied().max(), Some(count - 1));
 
-    // QGC's SET_MODE message: no ACK, the next heartbeat shows Position.
+    // QGC's SET_MODE message: no ACK, the next heartbeat shows Position (a stick mode: with
+    // manual control present, QGC's virtual joystick sending MANUAL_CONTROL).
+    v.send(&MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        z: 500,
+        target: 1,
+        ..MANUAL_CONTROL_DATA::default()
+    }));
     #[allow(deprecated)]
     v.send(&MavMessage::SET_MODE(SET_MODE_DATA {
         custom_mode: 0x0003_0000,
@@ -186,9 +192,9 @@ fn failure_injection_changes_the_rotor() {
     });
     assert!(on.is_some(), "rotor 1 restored");
     assert_eq!(
-        inject(&mut v, 4.0, 1.0, 0.0),
+        inject(&mut v, 4.0, 3.0, 0.0),
         Some(MavResult::MAV_RESULT_UNSUPPORTED),
-        "GPS is not simulated"
+        "GPS GARBAGE is not simulated"
     );
     let echo = v
         .set_param(

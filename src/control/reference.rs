@@ -784,4 +784,17 @@ mod tests {
         }
         assert_eq!(max_speed_from_distance(0.0, a, j, 1.5), 1.5);
     }
+
+    #[test]
+    fn a_moving_restart_continues_at_the_velocity_without_a_jump() {
+        let mut g = ReferenceGenerator::new(Vector3::zeros(), 0.0, ReferenceLimits::default());
+        let v = Vector3::new(4.0, -2.0, 1.0);
+        g.reset_moving(Vector3::new(10.0, 5.0, 3.0), v, 0.3);
+        let r = g.current();
+        assert!((r.pos_m - Vector3::new(10.0, 5.0, 3.0)).norm() < 1e-12);
+        assert!((r.vel_mps - v).norm() < 1e-9, "{:?}", r.vel_mps);
+        assert!(r.acc_mps2.norm() < 1e-9 && r.jerk_mps3.norm() < 1e-6);
+        let r = g.step(0.001);
+        assert!((r.vel_mps - v).norm() < 1e-6, "{:?}", r.vel_mps);
+    }
 }

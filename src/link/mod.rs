@@ -8,8 +8,11 @@
 
 pub mod codec;
 pub mod ftp;
+pub mod guard;
 pub mod logs;
 pub mod mission;
+pub mod peers;
+pub mod signing;
 pub mod telemetry;
 pub mod tlog;
 
@@ -19,8 +22,9 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::command::{
-    AltitudeRef, GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind,
+    AltitudeRef, AttitudeSetpoint, GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind,
 };
+use crate::autopilot::manual::Sticks;
 use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
@@ -284,6 +288,12 @@ pub struct Link {
     params_seen: Option<u64>,
     /// When the changes after `params_seen` go out.
     params_broadcast_at: Option<u64>,
+    /// The clock of the transfer protocols' retries and give-ups (mission upload, FTP), when
+    /// the runner sets one (the wall clock at `--speed` above 1: those timers cover a client's
+    /// round trip, which runs on the wall clock); else vehicle time.
+    transfer_clock_us: Option<u64>,
+    /// Budgets, signing, refusal counters (see `guard`).
+    guard: guard::Guard,
 }
 
 fn finite(v: f32) -> Option<f64> {
@@ -358,7 +368,47 @@ impl Link {
             log_scratch: Vec::with_capacity(16),
             params_seen: None,
             params_broadcast_at: None,
+            transfer_clock_us: None,
+            guard: guard::Guard::new(),
         }
+    }
+
+    /// Run the transfer protocols' retry and give-up timers (mission upload, FTP) on this clock
+    /// (us, monotonic) from now on instead of vehicle time; set before each call.
+    pub fn set_transfer_clock(&mut self, us: u64) {
+        self.transfer_clock_us = Some(us);
+    }
+
+    fn transfer_now(&self, now_us: u64) -> u64 {
+        self.transfer_clock_us.unwrap_or(now_us)
+    }
+
+    /// The link's defences: budgets, signing and refusal counters.
+    pub fn guard(&self) -> &guard::Guard {
+        &self.guard
+    }
+
+    /// Sign what this link sends and verify what it receives with `key` (None: neither), as
+    /// signing link id `link_id`; `clock_base` is the signing timestamp at vehicle time 0.
+    pub fn set_signing(&mut self, key: Option<&signing::SigningKey>, link_id: u8, clock_base: u64) {
+        self.guard.set_key(key, clock_base);
+        self.encoder
+            .set_signer(key.map(|k| signing::Signer::new(k, link_id)));
+    }
+
+    /// The signing state to persist: the key and the last timestamp used or accepted.
+    pub fn signing_key(&self) -> Option<signing::SigningKey> {
+        self.guard.current_key().map(|k| signing::SigningKey {
+            timestamp: k
+                .timestamp
+                .max(self.encoder.signer().map_or(0, |s| s.last_timestamp())),
+            ..k
+        })
+    }
+
+    /// A SETUP_SIGNING on this link changed the key since the last call.
+    pub fn take_key_change(&mut self) -> Option<Option<signing::SigningKey>> {
+        self.guard.take_key_change()
     }
 
     /// Which link this is.
@@ -381,6 +431,7 @@ impl Link {
         let n = self.encoder.encode(msg, &mut out.tx);
         out.tx_frames.push((s, n));
         self.stats.tx_frames += 1;
+        self.guard.spend(n);
     }
 
     fn send_ack(&mut self, command: u16, result: CommandResult, to: (u8, u8), out: &mut Outbox) {
@@ -390,6 +441,7 @@ impl Link {
             .encode_raw_ack(command, result.mav_result(), to.0, to.1, &mut out.tx);
         out.tx_frames.push((s, n));
         self.stats.tx_frames += 1;
+        self.guard.spend(n);
         self.stats.commands += 1;
     }
 
@@ -439,6 +491,8 @@ impl Link {
 
     /// Streams due at `now_us`, and the next parameters of a list request.
     pub fn poll(&mut self, now_us: u64, api: &mut dyn VehicleApi, out: &mut Outbox) {
+        self.guard.new_tick(now_us);
+        self.encoder.set_timestamp(self.guard.timestamp(now_us));
         {
             let api: &dyn VehicleApi = api;
             let st = api.status();
@@ -446,13 +500,19 @@ impl Link {
                 scheduler,
                 encoder,
                 stats,
+                guard,
                 ..
             } = self;
             let mut emit = |m: &MavMessage| {
+                // The heartbeat always goes out; other streams only within the budget.
+                if m.message_id() != telemetry::id::HEARTBEAT && !guard.stream_allowed() {
+                    return;
+                }
                 let s = out.tx.len();
                 let n = encoder.encode(m, &mut out.tx);
                 out.tx_frames.push((s, n));
                 stats.tx_frames += 1;
+                guard.spend(n);
             };
             scheduler.due(now_us, |id| {
                 if id == telemetry::id::MISSION_CURRENT {
@@ -467,7 +527,8 @@ impl Link {
                 TransferState::Uploading { peer: p, .. } if p == peer => {
                     let mut replies = std::mem::take(&mut self.mission_scratch);
                     replies.clear();
-                    api.mission_mut().poll(now_us, &mut replies);
+                    api.mission_mut()
+                        .poll(self.transfer_now(now_us), &mut replies);
                     for r in &replies {
                         self.send(r, out);
                     }
@@ -487,7 +548,8 @@ impl Link {
             self.param_next = (end < table.len()).then_some(end);
         }
         self.broadcast_changed_params(now_us, &*api, out);
-        self.ftp.poll(now_us, &mut self.ftp_replies);
+        self.ftp
+            .poll(self.transfer_now(now_us), &mut self.ftp_replies);
         self.send_ftp_replies(out);
         if self.logs.busy() {
             let mut msgs = std::mem::take(&mut self.log_scratch);
@@ -591,11 +653,23 @@ impl Link {
         out: &mut Outbox,
     ) {
         self.stats.rx_datagrams += 1;
-        codec::decode_datagram(datagram, |f| {
-            out.push_rx(&f.raw);
+        if !self.guard.admit_datagram(datagram.len()) {
+            return;
+        }
+        self.encoder.set_timestamp(self.guard.timestamp(now_us));
+        let mut counts = *self.guard.framing_mut();
+        codec::decode_datagram_counted(datagram, &mut counts, |f| {
+            if !self.guard.admit_frame(&f, self.system_id) {
+                return;
+            }
+            // The key exchange is never logged.
+            if f.msg_id != signing::MSG_SETUP_SIGNING {
+                out.push_rx(&f.raw);
+            }
             self.stats.rx_frames += 1;
             self.handle_frame(f, now_us, api, out);
         });
+        *self.guard.framing_mut() = counts;
     }
 
     fn for_us(&self, target_system: u8, target_component: u8) -> bool {
@@ -636,7 +710,8 @@ impl Link {
         };
         let mut replies = std::mem::take(&mut self.mission_scratch);
         replies.clear();
-        let consumed = api.mission_mut().handle(now_us, peer, &m, &mut replies);
+        let t = self.transfer_now(now_us);
+        let consumed = api.mission_mut().handle(t, peer, &m, &mut replies);
         for r in &replies {
             self.send(r, out);
         }
@@ -654,6 +729,10 @@ impl Link {
             return;
         }
         match m {
+            // A ground station's heartbeat keeps the data link alive (COM_DL_LOSS_T, NAV_DLL_ACT).
+            MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
+                api.command(VehicleCommand::GcsHeartbeat);
+            }
             MavMessage::SET_MODE(d) if d.target_system == self.system_id => {
                 if d.base_mode.bits() & 1 == 0 {
                     self.send_statustext_everywhere(
@@ -803,13 +882,25 @@ impl Link {
                 }
                 api.command(VehicleCommand::Offboard(sp));
             }
+            // RC over MAVLink (QGC's virtual joystick, gamepads, MAVSDK ManualControl): no ACK.
+            MavMessage::MANUAL_CONTROL(d) if d.target == 0 || d.target == self.system_id => {
+                api.command(VehicleCommand::ManualControl(Sticks::from_raw(
+                    d.x, d.y, d.z, d.r, d.buttons,
+                )));
+            }
+            MavMessage::SET_ATTITUDE_TARGET(d)
+                if self.for_us(d.target_system, d.target_component) =>
+            {
+                api.command(VehicleCommand::OffboardAttitude(attitude_setpoint(&d)));
+            }
             MavMessage::FILE_TRANSFER_PROTOCOL(d)
                 if self.for_us(d.target_system, d.target_component) =>
             {
+                let t = self.transfer_now(now_us);
                 self.ftp.handle(
                     &d.payload,
                     sender,
-                    now_us,
+                    t,
                     &mut FtpApi(api),
                     &mut self.ftp_replies,
                 );
@@ -834,6 +925,22 @@ impl Link {
                     target_component: sender.1,
                 };
                 self.send(&MavMessage::PING(reply), out);
+            }
+            MavMessage::SETUP_SIGNING(d) if self.for_us(d.target_system, d.target_component) => {
+                // All zeros turn signing off (the MAVLink signing guide's rule).
+                let key = (d.secret_key != [0u8; 32] || d.initial_timestamp != 0).then_some(
+                    signing::SigningKey {
+                        secret: d.secret_key,
+                        timestamp: d.initial_timestamp,
+                    },
+                );
+                let link_id = self
+                    .encoder
+                    .signer()
+                    .map_or(self.kind as u8, |s| s.link_id());
+                let base = self.guard.clock_base();
+                self.set_signing(key.as_ref(), link_id, base);
+                self.guard.note_key_change(key);
             }
             MavMessage::TIMESYNC(d) if d.tc1 == 0 => {
                 let reply = TIMESYNC_DATA {
@@ -897,12 +1004,18 @@ impl Link {
                         self.send(&m, out);
                         return;
                     }
-                    let Link { encoder, stats, .. } = self;
+                    let Link {
+                        encoder,
+                        stats,
+                        guard,
+                        ..
+                    } = self;
                     telemetry::build(id, &st, &mut |m| {
                         let s = out.tx.len();
                         let n = encoder.encode(m, &mut out.tx);
                         out.tx_frames.push((s, n));
                         stats.tx_frames += 1;
+                        guard.spend(n);
                     });
                 } else {
                     self.send_ack(c.command, CommandResult::Unsupported, sender, out);
@@ -1001,6 +1114,30 @@ fn offboard_setpoint(
             finite(yaw_rate)
         } else {
             None
+        },
+    }
+}
+
+/// Decode SET_ATTITUDE_TARGET's `type_mask` as PX4 does: bits 0-2 ignore the body roll, pitch,
+/// yaw rates, 5 THRUST_BODY_SET (the thrust is `-thrust_body[2]`), 6 THROTTLE_IGNORE, 7
+/// ATTITUDE_IGNORE. Non-finite values count as ignored.
+fn attitude_setpoint(d: &SET_ATTITUDE_TARGET_DATA) -> AttitudeSetpoint {
+    let mask = d.type_mask.bits();
+    let rate = |bit: u8, v: f32| if mask & bit == 0 { finite(v) } else { None };
+    let q = d.q.map(f64::from);
+    AttitudeSetpoint {
+        q_ned: (mask & 128 == 0 && q.iter().all(|c| c.is_finite())).then_some(q),
+        body_rates_frd_radps: [
+            rate(1, d.body_roll_rate),
+            rate(2, d.body_pitch_rate),
+            rate(4, d.body_yaw_rate),
+        ],
+        thrust: if mask & 64 != 0 {
+            None
+        } else if mask & 32 != 0 {
+            Some(-f64::from(d.thrust_body[2]))
+        } else {
+            Some(f64::from(d.thrust))
         },
     }
 }

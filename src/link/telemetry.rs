@@ -19,6 +19,7 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::LandedState;
+use crate::autopilot::geofence::FenceStatus;
 use crate::frames::{self, Geodetic};
 use crate::sensors::{GpsFix, SensorOutputs};
 
@@ -34,6 +35,7 @@ pub mod id {
     pub const VFR_HUD: u32 = 74;
     pub const ALTITUDE: u32 = 141;
     pub const BATTERY_STATUS: u32 = 147;
+    pub const FENCE_STATUS: u32 = 162;
     pub const AUTOPILOT_VERSION: u32 = 148;
     pub const WIND_COV: u32 = 231;
     pub const HOME_POSITION: u32 = 242;
@@ -49,9 +51,11 @@ pub mod id {
     pub const HIGHRES_IMU: u32 = 105;
     pub const HIL_STATE_QUATERNION: u32 = 115;
     pub const ESTIMATOR_STATUS: u32 = 230;
+    pub const RC_CHANNELS: u32 = 65;
     pub const ODOMETRY: u32 = 331;
     pub const ACTUATOR_OUTPUT_STATUS: u32 = 375;
     pub const PROTOCOL_VERSION: u32 = 300;
+    pub const SYSTEM_TIME: u32 = 2;
     pub const COMPONENT_INFORMATION: u32 = 395;
     pub const COMPONENT_METADATA: u32 = 397;
 }
@@ -72,11 +76,11 @@ pub fn on_request_only(msg_id: u32) -> bool {
 /// vehicle takes:
 /// MISSION_FLOAT (legacy MISSION_ITEM) 1, PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
 /// PARAM_ENCODE_BYTEWISE 16, FTP 32 (`link::ftp`), SET_POSITION_TARGET_LOCAL_NED 128,
-/// SET_POSITION_TARGET_GLOBAL_INT 256, MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY
-/// 32768 (the mission protocol stores and returns fence and rally lists, so QGC's initial
-/// connect transfers them). Not SET_ATTITUDE_TARGET 64 (not implemented) nor
+/// SET_POSITION_TARGET_GLOBAL_INT 256, SET_ATTITUDE_TARGET 64 (offboard attitude and body
+/// rates), MAVLINK2 8192, MISSION_FENCE 16384 and MISSION_RALLY 32768 (the mission protocol
+/// stores and returns fence and rally lists, so QGC's initial connect transfers them). Not
 /// SET_ACTUATOR_TARGET or FLIGHT_TERMINATION.
-pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 128 | 256 | 8192 | 16384 | 32768;
+pub const CAPABILITIES: u64 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 128 | 256 | 8192 | 16384 | 32768;
 /// flight_sw_version: v1.15.0 "official" (QGC warns below 1.4.1).
 pub const FLIGHT_SW_VERSION: u32 = 0x010F_00FF;
 
@@ -100,6 +104,9 @@ pub enum LinkKind {
 pub struct VehicleStatus {
     /// Vehicle time (µs since start).
     pub time_us: u64,
+    /// Unix time (µs) at vehicle time 0: SYSTEM_TIME says this plus vehicle time, so a client's
+    /// clock sync sees vehicle time at any `--speed` (as PX4 in lockstep does). 0: unknown.
+    pub unix_start_us: u64,
     /// Armed.
     pub armed: bool,
     /// PX4 custom_mode.
@@ -128,6 +135,16 @@ pub struct VehicleStatus {
     pub battery_remaining: f64,
     /// Consumed charge (mAh).
     pub battery_used_mah: f64,
+    /// Cells in series (BAT1_N_CELLS, at most 14 reported).
+    pub battery_cells: u8,
+    /// MAV_BATTERY_CHARGE_STATE (1 OK, 2 low, 3 critical, 4 emergency).
+    pub battery_charge_state: u8,
+    /// Time until empty at the present draw (s; 0 unknown).
+    pub battery_time_remaining_s: i32,
+    /// The geofence's report (FENCE_STATUS).
+    pub fence: FenceStatus,
+    /// A failsafe action is in force (HEARTBEAT system_status CRITICAL).
+    pub failsafe: bool,
     /// True wind, mean + turbulence (m/s, NED).
     pub wind_ned_mps: Vector3<f64>,
     /// Mean (gust) wind (m/s, NED).
@@ -153,6 +170,39 @@ pub struct VehicleStatus {
     pub rotor_max_radps: f64,
     /// The setpoint the controller follows (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED).
     pub target: TargetStatus,
+    /// The navigation estimate (ESTIMATOR_STATUS), meaningful when `nav_known`.
+    pub nav: crate::nav::NavEstimate,
+    /// An estimator runs (else ESTIMATOR_STATUS reports every solution good).
+    pub nav_known: bool,
+    /// Sensors whose SYS_STATUS health bit is cleared, in FAILURE_UNIT order (gyro, accel, mag,
+    /// baro, GPS): a failure the sensor itself notices, or no sample within its timeout.
+    pub sensor_unhealthy: [bool; 5],
+    /// Manual control as RC (RC_CHANNELS).
+    pub rc: RcStatus,
+}
+
+/// Manual control (MANUAL_CONTROL taken as RC) for RC_CHANNELS.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcStatus {
+    /// Present (a MANUAL_CONTROL within COM_RC_LOSS_T).
+    pub present: bool,
+    /// The last sticks: pitch, roll, yaw (-1..1), throttle (0..1); `None` before the first.
+    pub sticks: Option<RcSticks>,
+}
+
+/// The sticks as RC_CHANNELS reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RcSticks {
+    /// Roll (-1..1, right +).
+    pub roll: f64,
+    /// Pitch (-1..1, forward +).
+    pub pitch: f64,
+    /// Throttle (0..1).
+    pub throttle: f64,
+    /// Yaw (-1..1, clockwise +).
+    pub yaw: f64,
+    /// MANUAL_CONTROL buttons.
+    pub buttons: u16,
 }
 
 /// The controller's setpoint, in MAVLink frames: the reference it tracks (position, velocity,
@@ -186,6 +236,7 @@ impl Default for VehicleStatus {
     fn default() -> Self {
         VehicleStatus {
             time_us: 0,
+            unix_start_us: 0,
             armed: false,
             custom_mode: 0,
             landed_state: LandedState::OnGround,
@@ -200,6 +251,11 @@ impl Default for VehicleStatus {
             battery_a: 0.0,
             battery_remaining: 1.0,
             battery_used_mah: 0.0,
+            battery_cells: 4,
+            battery_charge_state: 1,
+            battery_time_remaining_s: 0,
+            fence: FenceStatus::default(),
+            failsafe: false,
             wind_ned_mps: Vector3::zeros(),
             wind_mean_ned_mps: Vector3::zeros(),
             d_true: [0.0; 9],
@@ -212,6 +268,10 @@ impl Default for VehicleStatus {
             rotor_speeds_radps: [0.0; 4],
             rotor_max_radps: 1.0,
             target: TargetStatus::default(),
+            nav: crate::nav::NavEstimate::default(),
+            nav_known: false,
+            sensor_unhealthy: [false; 5],
+            rc: RcStatus::default(),
         }
     }
 }
@@ -289,6 +349,8 @@ impl Scheduler {
             (id::VFR_HUD, 4.0, 10.0),
             (id::ALTITUDE, 1.0, 10.0),
             (id::BATTERY_STATUS, 0.5, 0.5),
+            // Sent only while a fence is in force (PX4 streams it at 1 Hz on both profiles).
+            (id::FENCE_STATUS, 1.0, 1.0),
             (id::WIND_COV, 5.0, 5.0),
             (id::DEBUG_VECT, 10.0, 10.0),
             (id::NAMED_VALUE_FLOAT, 10.0, 10.0),
@@ -306,6 +368,10 @@ impl Scheduler {
             (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
             (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
+            // PX4's Normal and Onboard tables: 5 Hz.
+            (id::RC_CHANNELS, 5.0, 5.0),
+            // PX4 streams SYSTEM_TIME at 1 Hz on both (vehicle time: see VehicleStatus).
+            (id::SYSTEM_TIME, 1.0, 1.0),
         ];
         let streams = table
             .iter()
@@ -381,6 +447,19 @@ impl Scheduler {
     }
 }
 
+/// SYSTEM_TIME: Unix time on vehicle time (the start's wall clock plus vehicle time; 0 when
+/// the start's is unknown, as PX4 says before its clock is set) and time since boot.
+fn system_time(st: &VehicleStatus) -> MavMessage {
+    MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+        time_unix_usec: if st.unix_start_us == 0 {
+            0
+        } else {
+            st.unix_start_us + st.time_us
+        },
+        time_boot_ms: st.time_boot_ms(),
+    })
+}
+
 /// Messages for stream `msg_id` (one, or several for the research streams), passed to `each`.
 pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage)) {
     match msg_id {
@@ -396,6 +475,7 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::VFR_HUD => each(&vfr_hud(st)),
         id::ALTITUDE => each(&altitude(st)),
         id::BATTERY_STATUS => each(&battery_status(st)),
+        id::FENCE_STATUS if st.fence.enabled => each(&fence_status(st)),
         id::WIND_COV => each(&wind_cov(st)),
         id::AUTOPILOT_VERSION => each(&autopilot_version(st)),
         id::HIGHRES_IMU => each(&highres_imu(st)),
@@ -404,11 +484,13 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::HIL_STATE_QUATERNION => each(&hil_state_quaternion(st)),
         id::ODOMETRY => each(&odometry(st)),
         id::ATTITUDE_TARGET => each(&attitude_target(st)),
+        id::RC_CHANNELS => each(&rc_channels(st)),
         id::POSITION_TARGET_LOCAL_NED => each(&position_target_local_ned(st)),
         id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
         id::ESTIMATOR_STATUS => each(&estimator_status(st)),
         id::PROTOCOL_VERSION => each(&protocol_version()),
+        id::SYSTEM_TIME => each(&system_time(st)),
         id::COMPONENT_METADATA => each(&component_metadata(st)),
         id::COMPONENT_INFORMATION => each(&component_information(st)),
         id::DEBUG_VECT => {
@@ -505,7 +587,7 @@ pub fn base_mode(custom_mode: u32, armed: bool) -> MavModeFlag {
 /// HEARTBEAT with base_mode set explicitly (never from the crate's DEFAULT, which says armed).
 pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     let base = base_mode(st.custom_mode, st.armed);
-    let status = if st.crashed {
+    let status = if st.crashed || (st.armed && st.failsafe) {
         MavState::MAV_STATE_CRITICAL
     } else if st.armed {
         MavState::MAV_STATE_ACTIVE
@@ -522,8 +604,21 @@ pub fn heartbeat(st: &VehicleStatus) -> MavMessage {
     })
 }
 
+/// SYS_STATUS bits of the gyro, accel, mag, baro and GPS (FAILURE_UNIT order).
+const SENSOR_BITS: [u32; 5] = [1, 2, 4, 8, 32];
+/// SYS_STATUS AHRS bit (the estimator's attitude).
+const SENSOR_AHRS: u32 = 0x20_0000;
+
 fn sys_status(st: &VehicleStatus) -> MavMessage {
     let mut health = SENSORS;
+    for (bit, unhealthy) in SENSOR_BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            health &= !bit;
+        }
+    }
+    if st.nav_known && !st.nav.flags.attitude {
+        health &= !SENSOR_AHRS;
+    }
     if st.rotor_effectiveness.iter().any(|e| *e < 0.999) {
         health &= !SENSOR_MOTORS;
     }
@@ -739,6 +834,19 @@ const HIGHRES_IMU_FIELDS: u16 = 0x1BFF;
 /// horizontal positions: the vehicle flies on its true state, so all are good all the time.
 const ESTIMATOR_FLAGS: u16 = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 256 | 512;
 
+/// HIGHRES_IMU `fields_updated` without the fields of unhealthy sensors (accel bits 0-2, gyro
+/// 3-5, mag 6-8, baro 9, 11, 12).
+fn highres_fields(st: &VehicleStatus) -> u16 {
+    const BITS: [u16; 5] = [0x0038, 0x0007, 0x01C0, 0x1A00, 0];
+    let mut f = HIGHRES_IMU_FIELDS;
+    for (b, unhealthy) in BITS.iter().zip(st.sensor_unhealthy) {
+        if unhealthy {
+            f &= !b;
+        }
+    }
+    f
+}
+
 fn i16_of(x: f64) -> i16 {
     x.round().clamp(-32767.0, 32767.0) as i16
 }
@@ -771,7 +879,7 @@ fn highres_imu(st: &VehicleStatus) -> MavMessage {
         diff_pressure: 0.0,
         pressure_alt: s.baro.pressure_alt_m as f32,
         temperature: s.baro.temperature_degc as f32,
-        fields_updated: HighresImuUpdatedFlags::from_bits_retain(HIGHRES_IMU_FIELDS),
+        fields_updated: HighresImuUpdatedFlags::from_bits_retain(highres_fields(st)),
         id: 0,
     })
 }
@@ -892,6 +1000,56 @@ fn attitude_for_acceleration(acc_ned: Vector3<f64>, yaw_rad: f64, g_mps2: f64) -
     [q.w, q.i, q.j, q.k]
 }
 
+/// RC_CHANNELS (65) from manual control: channels 1-4 are roll, pitch, throttle, yaw (PX4's
+/// default RC_MAP_ROLL/PITCH/THROTTLE/YAW = 1/2/3/4) in microseconds, 1000..2000 with 1500 at
+/// centre (throttle 1000 at 0, 2000 at full); channels 5-16 carry the 12 low buttons as 1000
+/// (released) / 2000 (pressed). Before the first MANUAL_CONTROL, `chancount` 0; `rssi` 255
+/// (unknown) while present, 0 once lost; unused channels UINT16_MAX.
+fn rc_channels(st: &VehicleStatus) -> MavMessage {
+    let mut ch = [u16::MAX; 18];
+    let (count, rssi) = match st.rc.sticks {
+        None => (0, 0),
+        Some(s) => {
+            let pwm = |v: f64| (1500.0 + 500.0 * v.clamp(-1.0, 1.0)).round() as u16;
+            ch[0] = pwm(s.roll);
+            ch[1] = pwm(s.pitch);
+            ch[2] = (1000.0 + 1000.0 * s.throttle.clamp(0.0, 1.0)).round() as u16;
+            ch[3] = pwm(s.yaw);
+            for (i, c) in ch[4..16].iter_mut().enumerate() {
+                *c = if s.buttons & (1 << i) != 0 {
+                    2000
+                } else {
+                    1000
+                };
+            }
+            (16, if st.rc.present { 255 } else { 0 })
+        }
+    };
+    MavMessage::RC_CHANNELS(RC_CHANNELS_DATA {
+        time_boot_ms: st.time_boot_ms(),
+        chan1_raw: ch[0],
+        chan2_raw: ch[1],
+        chan3_raw: ch[2],
+        chan4_raw: ch[3],
+        chan5_raw: ch[4],
+        chan6_raw: ch[5],
+        chan7_raw: ch[6],
+        chan8_raw: ch[7],
+        chan9_raw: ch[8],
+        chan10_raw: ch[9],
+        chan11_raw: ch[10],
+        chan12_raw: ch[11],
+        chan13_raw: ch[12],
+        chan14_raw: ch[13],
+        chan15_raw: ch[14],
+        chan16_raw: ch[15],
+        chan17_raw: ch[16],
+        chan18_raw: ch[17],
+        chancount: count,
+        rssi,
+    })
+}
+
 /// ATTITUDE_TARGET (83). Flying an attitude-level setpoint (offboard attitude), that setpoint:
 /// its attitude and body rates, an ignore bit for each field it leaves free. Flying a position
 /// reference, CHADC commands thrust and moments directly, with no attitude loop, so the attitude
@@ -1008,28 +1166,71 @@ fn actuator_output_status(st: &VehicleStatus) -> MavMessage {
     })
 }
 
-/// ESTIMATOR_STATUS (230): no estimator runs (the vehicle flies on its true state), so every
-/// solution flag is good, the innovation test ratios are 0 and the accuracies exact.
+/// ESTIMATOR_STATUS flags of an estimate: attitude (1), horizontal (2) and vertical (4)
+/// velocity, relative and absolute horizontal position and both predicted ones (8, 16, 256,
+/// 512), absolute and above-ground height (32, 64), constant position mode without horizontal
+/// aiding (128), GPS glitch (1024).
+pub fn estimator_flags(f: &crate::nav::NavFlags) -> u16 {
+    let mut bits = 0u16;
+    for (on, b) in [
+        (f.attitude, 1),
+        (f.velocity_horiz, 2),
+        (f.velocity_vert, 4),
+        (f.pos_horiz, 8 | 16 | 256 | 512),
+        (f.pos_vert, 32 | 64),
+        (!f.pos_horiz, 128),
+        (f.gps_glitch, 1024),
+    ] {
+        if on {
+            bits |= b;
+        }
+    }
+    bits
+}
+
+/// ESTIMATOR_STATUS (230): the estimator's flags, test ratios and accuracies; without an
+/// estimator (no sensor model behind the status) every solution flag is good and the accuracies
+/// exact.
 fn estimator_status(st: &VehicleStatus) -> MavMessage {
+    let (flags, r, eph, epv) = if st.nav_known {
+        let n = &st.nav;
+        (estimator_flags(&n.flags), n.ratios, n.eph_m, n.epv_m)
+    } else {
+        (ESTIMATOR_FLAGS, crate::nav::TestRatios::default(), 0.0, 0.0)
+    };
     MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
         time_usec: st.time_us,
-        vel_ratio: 0.0,
-        pos_horiz_ratio: 0.0,
-        pos_vert_ratio: 0.0,
-        mag_ratio: 0.0,
+        vel_ratio: r.vel as f32,
+        pos_horiz_ratio: r.pos_horiz as f32,
+        pos_vert_ratio: r.pos_vert as f32,
+        mag_ratio: r.mag as f32,
         hagl_ratio: 0.0,
         tas_ratio: 0.0,
-        pos_horiz_accuracy: 0.0,
-        pos_vert_accuracy: 0.0,
-        flags: EstimatorStatusFlags::from_bits_retain(ESTIMATOR_FLAGS),
+        pos_horiz_accuracy: eph as f32,
+        pos_vert_accuracy: epv as f32,
+        flags: EstimatorStatusFlags::from_bits_retain(flags),
     })
 }
 
 fn battery_status(st: &VehicleStatus) -> MavMessage {
-    // A 4S pack: four equal cells, the rest unused (65535).
-    let cell_mv = (st.battery_v * 1000.0 / 4.0).round().clamp(0.0, 65534.0) as u16;
+    // BAT1_N_CELLS equal cells (the first ten in `voltages`, the rest in `voltages_ext`), the
+    // others unused (65535 / 0).
+    let cells = usize::from(st.battery_cells.clamp(1, 14));
+    let cell_mv = (st.battery_v * 1000.0 / cells as f64)
+        .round()
+        .clamp(0.0, 65534.0) as u16;
     let mut voltages = [u16::MAX; 10];
-    voltages[..4].fill(cell_mv);
+    voltages[..cells.min(10)].fill(cell_mv);
+    let mut voltages_ext = [0u16; 4];
+    if cells > 10 {
+        voltages_ext[..cells - 10].fill(cell_mv);
+    }
+    let charge_state = match st.battery_charge_state {
+        2 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+        3 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+        4 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+        _ => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
+    };
     MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
         current_consumed: st.battery_used_mah.round() as i32,
         energy_consumed: -1,
@@ -1040,11 +1241,34 @@ fn battery_status(st: &VehicleStatus) -> MavMessage {
         battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
         mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
         battery_remaining: (st.battery_remaining * 100.0).round().clamp(0.0, 100.0) as i8,
-        time_remaining: 0,
-        charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
-        voltages_ext: [0; 4],
+        time_remaining: st.battery_time_remaining_s.max(0),
+        charge_state,
+        voltages_ext,
         mode: MavBatteryMode::MAV_BATTERY_MODE_UNKNOWN,
         fault_bitmask: MavBatteryFault::empty(),
+    })
+}
+
+/// FENCE_STATUS: breached now, breaches since boot, the last one's type and time; the
+/// mitigation is the failsafe in force (MAV_FENCE_MITIGATE 2 VEL_LIMIT is not flown here: 1
+/// NONE or 0 UNKNOWN).
+fn fence_status(st: &VehicleStatus) -> MavMessage {
+    let f = &st.fence;
+    MavMessage::FENCE_STATUS(FENCE_STATUS_DATA {
+        breach_time: f.breach_time_ms,
+        breach_count: f.breach_count,
+        breach_status: u8::from(f.breached),
+        breach_type: match f.breach_type {
+            1 => FenceBreach::FENCE_BREACH_MINALT,
+            2 => FenceBreach::FENCE_BREACH_MAXALT,
+            3 => FenceBreach::FENCE_BREACH_BOUNDARY,
+            _ => FenceBreach::FENCE_BREACH_NONE,
+        },
+        breach_mitigation: if f.failsafe_engaged {
+            FenceMitigate::FENCE_MITIGATE_UNKNOWN
+        } else {
+            FenceMitigate::FENCE_MITIGATE_NONE
+        },
     })
 }
 
@@ -1190,7 +1414,7 @@ mod tests {
         ] {
             assert!(c.contains(bit), "{bit:?}");
         }
-        assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
+        assert!(c.contains(C::MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET));
         assert!(!c.contains(C::MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION));
     }
 
@@ -1317,5 +1541,53 @@ mod tests {
             panic!()
         };
         assert_eq!(p.type_mask.bits(), 0b1101_1111_1111);
+    }
+
+    #[test]
+    fn rc_channels_reflect_the_sticks_and_the_rc_state() {
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&VehicleStatus::default()) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(
+            (r.chancount, r.chan1_raw),
+            (0, u16::MAX),
+            "nothing received yet"
+        );
+        let st = VehicleStatus {
+            rc: RcStatus {
+                present: true,
+                sticks: Some(RcSticks {
+                    roll: -1.0,
+                    pitch: 0.5,
+                    throttle: 0.25,
+                    yaw: 0.2,
+                    buttons: 0b10,
+                }),
+            },
+            ..Default::default()
+        };
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&st) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(
+            (r.chan1_raw, r.chan2_raw, r.chan3_raw, r.chan4_raw),
+            (1000, 1750, 1250, 1600)
+        );
+        assert_eq!(
+            (r.chan5_raw, r.chan6_raw, r.chan17_raw),
+            (1000, 2000, u16::MAX)
+        );
+        assert_eq!((r.chancount, r.rssi), (16, 255));
+        let lost = VehicleStatus {
+            rc: RcStatus {
+                present: false,
+                ..st.rc
+            },
+            ..st
+        };
+        let MavMessage::RC_CHANNELS(r) = rc_channels(&lost) else {
+            panic!("not RC_CHANNELS");
+        };
+        assert_eq!(r.rssi, 0, "lost");
     }
 }

@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 use super::config::VehicleConfig;
 use crate::autopilot::gain_table;
 use crate::autopilot::mission_exec::MissionRunState;
+use crate::autopilot::nav_failsafe::NavView;
 use crate::autopilot::params::ParamError;
 use crate::autopilot::{
     Autopilot, AutopilotEvent, CommandOutcome, DriveRequest, EventQueue, Param, ParamTable,
@@ -22,20 +23,54 @@ use crate::disturbance::{FailureConfig, FailureSchedule};
 use crate::frames;
 use crate::link::logs::LogSource;
 use crate::link::mission::{MissionEvent, MissionProtocol, MissionType, Peer};
-use crate::link::telemetry::TargetStatus;
+use crate::link::telemetry::{RcStatus, RcSticks, TargetStatus};
 use crate::link::{COMPONENT_ID, VehicleApi, VehicleStatus};
+use crate::nav::{Estimator, HeightSource, NavConfig, NavSource};
+use crate::plant::PlantState;
 use crate::plant::RotorConfig;
+use crate::plant::battery::{self, Battery, BatteryConfig};
 use crate::runner::logs::TlogDir;
+use crate::sensors::failure::SensorUnit;
 use crate::sensors::{SensorConfig, Sensors, Truth};
 use crate::sim::{Drive, Sim};
 
-/// Battery model: a 4S 5 Ah LiPo drawing current with thrust; it never drops below half
-/// charge (as PX4 SITL's SIM_BAT_MIN_PCT), so long sessions keep flying.
-const BATTERY_MAH: f64 = 5000.0;
-const BATTERY_MIN: f64 = 0.5;
-/// Current at hover (A) and idle (A).
-const HOVER_CURRENT_A: f64 = 18.0;
-const IDLE_CURRENT_A: f64 = 0.5;
+/// The battery model's settings from the parameters (BAT1_*, BAT_*_THR, SIM_BAT_*).
+fn battery_config(p: &ParamTable) -> BatteryConfig {
+    BatteryConfig {
+        capacity_mah: p.f(Param::Bat1Capacity),
+        n_cells: p.i(Param::Bat1NCells).max(1) as u32,
+        v_charged: p.f(Param::Bat1VCharged),
+        v_empty: p.f(Param::Bat1VEmpty),
+        r_internal_ohm: p.f(Param::Bat1RInternal),
+        low_thr: p.f(Param::BatLowThr),
+        crit_thr: p.f(Param::BatCritThr),
+        emergen_thr: p.f(Param::BatEmergenThr),
+        min_remaining: p.f(Param::SimBatMinPct) / 100.0,
+        drain_factor: p.f(Param::SimBatDrainF),
+    }
+}
+
+/// Cross-parameter checks of the battery rows (each row's own range is the table's).
+fn check_battery(p: &ParamTable) -> Result<(), String> {
+    if p.f(Param::Bat1VCharged) <= p.f(Param::Bat1VEmpty) {
+        return Err(format!(
+            "BAT1_V_CHARGED ({}) must be above BAT1_V_EMPTY ({})",
+            p.f(Param::Bat1VCharged),
+            p.f(Param::Bat1VEmpty)
+        ));
+    }
+    if !(p.f(Param::BatLowThr) > p.f(Param::BatCritThr)
+        && p.f(Param::BatCritThr) > p.f(Param::BatEmergenThr))
+    {
+        return Err(format!(
+            "BAT_LOW_THR ({}) > BAT_CRIT_THR ({}) > BAT_EMERGEN_THR ({}) must hold",
+            p.f(Param::BatLowThr),
+            p.f(Param::BatCritThr),
+            p.f(Param::BatEmergenThr)
+        ));
+    }
+    Ok(())
+}
 
 /// The live vehicle. See the module docs.
 pub struct Vehicle {
@@ -47,13 +82,16 @@ pub struct Vehicle {
     /// The scenario's disturbance schedule, applied when the controller first engages.
     pending_wind: Option<WindConfig>,
     pending_failures: Vec<FailureConfig>,
-    battery_used_mah: f64,
+    battery: Battery,
     /// Stored plans and transfers (shared by both links).
     mission: MissionProtocol,
     /// The autopilot's events not yet taken by the station ([`Vehicle::take_events`]).
     events: EventQueue,
-    /// What the sensors read (telemetry only: the flight code uses the true state).
+    /// What the sensors read.
     sensors: Sensors,
+    /// The navigation estimator on those samples (always running: its flags drive the
+    /// navigation failsafe; `SIM_NAV_SRC` says whether the flight code flies on it).
+    nav: Estimator,
     /// The tlogs the log protocol serves.
     logs: Option<TlogDir>,
 }
@@ -113,9 +151,12 @@ impl Vehicle {
             &params,
             sim.params().gravity_mps2,
         ));
+        let nav = Estimator::new(nav_config(&params, sim.params().gravity_mps2));
         let autopilot = Autopilot::new(config.home);
+        let battery = Battery::new(battery_config(&params));
         let status = VehicleStatus {
             home: config.home,
+            unix_start_us: config.unix_start_us,
             custom_mode: autopilot.mode().custom_mode(),
             ..VehicleStatus::default()
         };
@@ -127,13 +168,14 @@ impl Vehicle {
             hover_thrust_n,
             pending_wind,
             pending_failures,
-            battery_used_mah: 0.0,
+            battery,
             mission: MissionProtocol::new(Peer {
                 system_id: config.system_id,
                 component_id: COMPONENT_ID,
             }),
             events: EventQueue::new(),
             sensors,
+            nav,
             logs: (!config.tlogs.is_empty()).then(|| TlogDir::new(config.tlogs.clone())),
         };
         v.refresh_status();
@@ -176,12 +218,54 @@ impl Vehicle {
             if e == AutopilotEvent::RotorsChanged {
                 self.apply_rotors();
             }
+            if let AutopilotEvent::SensorFailure { unit, failure } = e {
+                let now = self.time_us();
+                self.sensors.set_failure(unit, failure, now);
+            }
             self.events.push(e);
         }
     }
 
+    /// What the flight code flies on (`SIM_NAV_SRC`).
+    pub fn nav_source(&self) -> NavSource {
+        NavSource::from_param(self.params.i(Param::SimNavSrc))
+    }
+
+    /// The estimator's state in the paper frame (what the controller sees with
+    /// `SIM_NAV_SRC` = 1).
+    fn estimated_state(&self) -> PlantState {
+        let e = self.nav.estimate();
+        PlantState {
+            pos_m: frames::ned_to_nwu(e.pos_ned_m),
+            vel_mps: frames::ned_to_nwu(e.vel_ned_mps),
+            euler_rad: frames::euler_ned_to_paper(e.euler_ned_rad),
+            rates_radps: frames::rates_frd_to_flu(e.rates_frd_radps),
+        }
+    }
+
+    /// The estimator as the autopilot's failsafe sees it.
+    fn nav_view(&self) -> NavView {
+        let e = self.nav.estimate();
+        let now = self.time_us();
+        let f = self.sensors.failures();
+        let ok = |u: SensorUnit| f.healthy(u) && self.nav.sensor_fresh(u, now);
+        NavView {
+            known: true,
+            flags: e.flags,
+            eph_m: e.eph_m,
+            height_source: e.height_source,
+            gps_ok: ok(SensorUnit::Gps)
+                && self.sensors.outputs().gps.fix == crate::sensors::GpsFix::Fix3d,
+            mag_ok: ok(SensorUnit::Mag),
+        }
+    }
+
     fn view(&self) -> VehicleView {
-        let st = self.sim.state();
+        let truth = *self.sim.state();
+        let st = match self.nav_source() {
+            NavSource::Truth => truth,
+            NavSource::Estimated => self.estimated_state(),
+        };
         let snap = self.sim.snapshot();
         VehicleView {
             time_us: self.time_us(),
@@ -192,6 +276,9 @@ impl Vehicle {
             crashed: snap.crashed,
             hover_thrust_n: self.hover_thrust_n,
             thrust_n: snap.u_cmd[0],
+            nav: self.nav_view(),
+            battery_warning: self.battery.state().warning,
+            flight_time_left_s: self.battery.state().time_remaining_s,
         }
     }
 
@@ -222,6 +309,27 @@ impl Vehicle {
                     self.autopilot
                         .load_mission(self.mission.mission(), &self.params);
                 }
+                MissionEvent::Replaced {
+                    mission_type: MissionType::Fence,
+                    ..
+                }
+                | MissionEvent::Cleared {
+                    mission_type: MissionType::Fence,
+                } => {
+                    let _ = self
+                        .autopilot
+                        .load_fence(self.mission.items(MissionType::Fence));
+                }
+                MissionEvent::Replaced {
+                    mission_type: MissionType::Rally,
+                    ..
+                }
+                | MissionEvent::Cleared {
+                    mission_type: MissionType::Rally,
+                } => {
+                    self.autopilot
+                        .load_rally(self.mission.items(MissionType::Rally));
+                }
                 MissionEvent::SetCurrent { seq, reset_jumps } => {
                     self.autopilot.mission_set_current(seq, reset_jumps)
                 }
@@ -237,6 +345,10 @@ impl Vehicle {
         let dt = self.sim.dt_s();
         let request = self.autopilot.step(&view, &self.params, dt);
         self.drain_autopilot();
+        if self.nav_source() == NavSource::Estimated {
+            let measured = self.estimated_state();
+            self.sim.set_measured_state(measured);
+        }
         match request {
             DriveRequest::Idle => {
                 self.sim.tick(Drive::Idle);
@@ -248,12 +360,16 @@ impl Vehicle {
                 self.start_schedule();
                 self.sim.tick(Drive::Closed(&r));
             }
+            DriveRequest::Attitude(t) => {
+                self.start_schedule();
+                self.sim.tick(Drive::Attitude(&t));
+            }
         }
-        let u1 = self.sim.snapshot().u_actual[0];
-        let current =
-            IDLE_CURRENT_A + HOVER_CURRENT_A * (u1 / self.hover_thrust_n).max(0.0).powf(1.5);
-        self.battery_used_mah += current * dt / 3.6;
-        self.status.battery_a = current;
+        let power_w = battery::electrical_power_w(
+            &self.sim.rotor_speeds_radps(),
+            self.sim.params().drag_coeff_nms2,
+        );
+        self.battery.step(power_w, dt);
         self.refresh_status();
     }
 
@@ -291,10 +407,17 @@ impl Vehicle {
         s.s_h = snap.diag.s_h;
         s.rotor_effectiveness = self.sim.rotor_effectiveness();
         s.ctl_type = snap.controller.ctl_type();
-        let remaining = (1.0 - self.battery_used_mah / BATTERY_MAH).max(BATTERY_MIN);
-        s.battery_remaining = remaining;
-        s.battery_used_mah = self.battery_used_mah;
-        s.battery_v = 4.0 * (3.5 + 0.7 * remaining) - 0.01 * s.battery_a;
+        let b = self.battery.state();
+        s.battery_v = b.voltage_v;
+        s.battery_a = b.current_a;
+        s.battery_remaining = b.remaining;
+        s.battery_used_mah = b.used_mah;
+        s.battery_cells = self.battery.config().n_cells.min(14) as u8;
+        s.battery_charge_state = b.warning.charge_state();
+        s.battery_time_remaining_s = b.time_remaining_s.map_or(0, |t| t.min(1e6) as i32);
+        let fence = self.autopilot.fence_status();
+        s.fence = fence;
+        s.failsafe = fence.failsafe_engaged;
         // Sensors (a feed at an unchanged time is a no-op), rotor outputs, the setpoint.
         self.sensors.feed(&Truth {
             time_us: s.time_us,
@@ -305,7 +428,23 @@ impl Vehicle {
             home: s.home,
         });
         s.sensors = *self.sensors.outputs();
+        s.nav = *self.nav.update(s.time_us, &s.sensors, &s.home);
+        s.nav_known = true;
+        for unit in SensorUnit::ALL {
+            s.sensor_unhealthy[unit as usize] =
+                !(s.sensors.failures.healthy(unit) && self.nav.sensor_fresh(unit, s.time_us));
+        }
         s.rotor_speeds_radps = self.sim.rotor_speeds_radps();
+        s.rc = RcStatus {
+            present: self.autopilot.manual_control_present(),
+            sticks: self.autopilot.manual_sticks().map(|(k, _)| RcSticks {
+                roll: k.roll,
+                pitch: k.pitch,
+                throttle: k.throttle,
+                yaw: k.yaw,
+                buttons: k.buttons,
+            }),
+        };
         let pp = self.sim.params();
         s.rotor_max_radps = self
             .sim
@@ -384,7 +523,16 @@ impl Vehicle {
                 );
             }
             SimDragEn => self.sim.set_drag(self.params.i(SimDragEn) != 0),
+            Bat1Capacity | Bat1NCells | Bat1VCharged | Bat1VEmpty | Bat1RInternal | BatLowThr
+            | BatCritThr | BatEmergenThr | SimBatMinPct | SimBatDrainF => {
+                check_battery(&self.params)?;
+                self.battery.set_config(battery_config(&self.params));
+            }
             SimMot1Eff | SimMot2Eff | SimMot3Eff | SimMot4Eff => self.apply_rotors(),
+            Ekf2HgtRef | Ekf2NoaidTout => {
+                let g = self.sim.params().gravity_mps2;
+                self.nav.configure(nav_config(&self.params, g));
+            }
             _ if crate::sensors::params::is_sensor_param(p) => {
                 let g = self.sim.params().gravity_mps2;
                 self.sensors
@@ -408,6 +556,15 @@ impl Vehicle {
     /// The simulation (read-only): its last snapshot is the step just flown.
     pub fn sim(&self) -> &Sim {
         &self.sim
+    }
+}
+
+/// The estimator's configuration from the parameters.
+fn nav_config(params: &ParamTable, gravity_mps2: f64) -> NavConfig {
+    NavConfig {
+        hgt_ref: HeightSource::from_hgt_ref(params.i(Param::Ekf2HgtRef)),
+        noaid_timeout_us: u64::try_from(params.i(Param::Ekf2NoaidTout)).unwrap_or(5_000_000),
+        gravity_mps2,
     }
 }
 

@@ -74,7 +74,9 @@ def test_heartbeat_fields(sitl, gcs):
 def test_set_mode_command_and_message(sitl, gcs):
     gcs.wait_heartbeat(5)
     gcs.conn.target_component = 0  # as after a plain wait_heartbeat in a script
-    # pymavlink's own PX4 mode helper: DO_SET_MODE with the PX4 main/sub mode.
+    # pymavlink's own PX4 mode helper: DO_SET_MODE with the PX4 main/sub mode. Position is a
+    # stick mode: manual control (MANUAL_CONTROL, centred sticks) must be present.
+    gcs.mav.manual_control_send(1, 0, 0, 500, 0, 0)
     gcs.conn.set_mode("POSCTL")
     ack = gcs.recv("COMMAND_ACK", 5, lambda m: m.command == mavlink.MAV_CMD_DO_SET_MODE)
     assert ack.result == ACCEPTED
@@ -201,10 +203,11 @@ def test_unknown_commands_answered_unsupported(sitl, gcs):
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     # MAVLink FTP is served (the parameters as param.pck, component metadata), and the
-    # global-frame offboard setpoints are taken.
+    # global-frame and attitude offboard setpoints are taken; FLIGHT_TERMINATION is not.
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FTP
     assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
 
 
 def test_land_and_auto_disarm(sitl, gcs):

@@ -10,7 +10,7 @@ use super::{
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
-use crate::autopilot::mode_state::{Entry, ModeState, ReturnPhase};
+use crate::autopilot::mode_state::{Entry, ModeState};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::control::reference::{PassThrough, ReferenceLimits};
 use crate::frames;
@@ -26,22 +26,18 @@ impl Autopilot {
                 self.refgen
                     .set_position_target(Vector3::new(here.x, here.y, h.max(here.z)));
             }
-            ModeState::Position | ModeState::Hold => self.refgen.brake(),
+            ModeState::Position | ModeState::Hold => {
+                self.position_z_hold_m = None;
+                self.refgen.brake()
+            }
+            ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
             ModeState::Mission(_) | ModeState::Land => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
                 self.refgen
                     .set_position_target(Vector3::new(here.x, here.y, t.height_m));
             }
-            ModeState::Return(_) => {
-                if let Some(r) = self.mode.return_mut() {
-                    r.phase = ReturnPhase::Climb;
-                }
-                let here = self.refgen.braking_point();
-                let z = here.z.max(params.f(Param::RtlReturnAlt));
-                self.refgen
-                    .set_position_target(Vector3::new(here.x, here.y, z));
-            }
+            ModeState::Return(_) => self.enter_return(params),
             ModeState::Offboard => {
                 if let Some(o) = self.offboard.last() {
                     o.apply(&mut self.refgen);
@@ -61,6 +57,7 @@ impl Autopilot {
         let dn_max = params.f(Param::MpcZVelMaxDn);
         let (vel_xy, vel_up) = match self.mode.state() {
             ModeState::Offboard => (vmax, up_max),
+            ModeState::Position => (params.f(Param::MpcVelManual).min(vmax), up_max),
             ModeState::Mission(m) => (
                 m.setpoint
                     .map(|sp| sp.speed_mps)
@@ -75,15 +72,28 @@ impl Autopilot {
                 self.climb_override_mps.unwrap_or(up_max).min(up_max),
             ),
         };
+        let position_mode = matches!(self.mode.state(), ModeState::Position);
         ReferenceLimits {
             vel_xy_mps: vel_xy,
             vel_up_mps: vel_up,
             vel_down_mps: self.descent_override_mps.unwrap_or(dn_max).min(dn_max),
-            acc_xy_mps2: params.f(Param::MpcAccHor),
+            acc_xy_mps2: if position_mode {
+                params.f(Param::MpcAccHorMax)
+            } else {
+                params.f(Param::MpcAccHor)
+            },
             acc_up_mps2: params.f(Param::MpcAccUpMax),
             acc_down_mps2: params.f(Param::MpcAccDownMax),
-            jerk_mps3: params.f(Param::MpcJerkAuto),
+            // Position mode: MPC_JERK_MAX, doubled because the generator's jerk bound is for a full
+            // acceleration reversal and a stick released is a step of half that
+            // (`commander/manual_flight.rs`).
+            jerk_mps3: if position_mode {
+                2.0 * params.f(Param::MpcJerkMax)
+            } else {
+                params.f(Param::MpcJerkAuto)
+            },
             yaw_rate_radps: match self.mode.state() {
+                _ if position_mode => params.f(Param::MpcManYMax),
                 // Offboard follows a commanded yaw rate up to the rate controller's limit.
                 ModeState::Offboard => params.f(Param::McYawrateMax),
                 _ => params.f(Param::MpcYawrautoMax),
@@ -94,8 +104,9 @@ impl Autopilot {
 
     /// Whether the mode wants to leave the ground: Takeoff, a mission takeoff item, an offboard
     /// setpoint that lifts off ([`crate::autopilot::offboard::OffboardTarget::wants_takeoff`]).
-    pub(super) fn wants_takeoff(&self) -> bool {
+    pub(super) fn wants_takeoff(&self, params: &ParamTable) -> bool {
         match self.mode.state() {
+            ModeState::Position | ModeState::Stick(_) => self.manual_wants_takeoff(params),
             ModeState::Takeoff(_) => true,
             ModeState::Hold => self.liftoff_hold_m.is_some(),
             ModeState::Mission(m) => m
@@ -115,6 +126,7 @@ impl Autopilot {
         if self.mode.take_entry() {
             self.enter_mode_airborne(params);
         }
+        let mut attitude = None;
         match *self.mode.state() {
             ModeState::Takeoff(t) => {
                 if self.refgen.settled() {
@@ -152,26 +164,7 @@ impl Autopilot {
                 }
             }
             ModeState::Land => self.descend(view, params),
-            ModeState::Return(r) => match r.phase {
-                ReturnPhase::Climb => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Cruise;
-                        }
-                        let z = self.refgen.current().pos_m.z;
-                        self.refgen.set_position_target(Vector3::new(0.0, 0.0, z));
-                    }
-                }
-                ReturnPhase::Cruise => {
-                    if self.refgen.settled() {
-                        if let Some(r) = self.mode.return_mut() {
-                            r.phase = ReturnPhase::Descend;
-                        }
-                        self.say(Severity::Info, "Return: landing at home");
-                    }
-                }
-                ReturnPhase::Descend => self.descend(view, params),
-            },
+            ModeState::Return(r) => self.step_return(view, params, r.phase),
             ModeState::Offboard => {
                 if let Some(body) = self.offboard.last().and_then(|o| o.body_vel_frd_mps) {
                     // A body-frame velocity turns with the vehicle: resolved with the heading
@@ -192,6 +185,8 @@ impl Autopilot {
                         Entry::KeepTarget,
                         Some((Severity::Warning, "Offboard setpoints lost: Hold")),
                     );
+                } else {
+                    attitude = self.offboard_attitude_target(view, params, dt_s);
                 }
             }
             ModeState::Mission(m) => {
@@ -222,13 +217,20 @@ impl Autopilot {
                     }
                 }
             }
-            ModeState::Position | ModeState::Hold => {}
+            ModeState::Position => self.step_position_sticks(params),
+            ModeState::Stick(m) => attitude = Some(self.stick_target(m, view, params, dt_s)),
+            ModeState::Hold => {}
         }
         // One land detector for every mode.
-        if self.detect_landing(view) {
+        let landed = self.detect_landing(view);
+        self.sync_reference(attitude.is_some() && !landed, view);
+        if landed {
             return DriveRequest::Idle;
         }
-        DriveRequest::Closed(self.refgen.step(dt_s))
+        match attitude {
+            Some(t) => DriveRequest::Attitude(t),
+            None => DriveRequest::Closed(self.refgen.step(dt_s)),
+        }
     }
 
     /// Advance the mission executor and act on its events.
@@ -263,7 +265,7 @@ impl Autopilot {
 
     /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,
     /// MPC_LAND_SPEED for the last [`LAND_SLOW_HEIGHT_M`]; the land detector ends it.
-    fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
+    pub(super) fn descend(&mut self, view: &VehicleView, params: &ParamTable) {
         let v = if view.pos_m.z > LAND_SLOW_HEIGHT_M {
             params.f(Param::MpcZVelMaxDn)
         } else {

@@ -16,6 +16,7 @@ use nalgebra::Vector3;
 
 use super::events::{AutopilotEvent, EventQueue, Severity};
 use super::land_detector::{LandDetector, LandInput, LandStage};
+use super::manual::{AttitudeModeState, ManualControl, RcLossFailsafe};
 use super::mode::{FlightMode, LandedState};
 use super::mode_state::{ActiveMode, Entry, ModeState};
 use super::offboard::OffboardStream;
@@ -23,13 +24,19 @@ use super::params::{Param, ParamTable};
 use crate::autopilot::mission_exec::{
     ExecConfig, MissionExecutor, MissionRunState, MissionSetpoint, VehicleSnapshot,
 };
-use crate::control::Reference;
 use crate::control::reference::{ReferenceGenerator, ReferenceLimits};
+use crate::control::{AttitudeTarget, Reference};
 use crate::frames::{self, Geodetic};
 use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod manual_flight;
+mod nav;
+mod return_flight;
+mod safety;
+#[cfg(test)]
+mod safety_tests;
 #[cfg(test)]
 mod tests;
 
@@ -69,6 +76,12 @@ pub struct VehicleView {
     pub hover_thrust_n: f64,
     /// Collective thrust U1 commanded at the last step (N; the land detector's "low thrust").
     pub thrust_n: f64,
+    /// What the navigation estimator says (default: no estimator, every check passes).
+    pub nav: super::nav_failsafe::NavView,
+    /// The battery's warning level (BAT_*_THR).
+    pub battery_warning: crate::plant::battery::BatteryWarning,
+    /// Flight time the battery has left at the present draw (s), if known.
+    pub flight_time_left_s: Option<f64>,
 }
 
 /// How to drive the rotors this tick (mirrors `sim::Drive`).
@@ -80,6 +93,8 @@ pub enum DriveRequest {
     Open([f64; 4]),
     /// Closed loop on this reference.
     Closed(Reference),
+    /// The attitude law on this target (the stick modes, offboard attitude).
+    Attitude(AttitudeTarget),
 }
 
 /// The flight phase, shared by every mode.
@@ -110,6 +125,10 @@ pub struct Autopilot {
     offboard: OffboardStream,
     mission: MissionExecutor,
     motor_failed: [bool; 4],
+    /// Sensor failures injected by MAV_CMD_INJECT_FAILURE (the sensor model applies them).
+    sensor_failures: crate::sensors::failure::SensorFailures,
+    /// The navigation failsafe's state ([`super::nav_failsafe`]).
+    nav_failsafe: super::nav_failsafe::NavFailsafeState,
     crashed: bool,
     /// A Hold asked for while a takeoff was spooling up: the takeoff goes on to this height
     /// (m above home), then the vehicle holds there (MAVSDK's goto_location switches to Hold
@@ -118,6 +137,22 @@ pub struct Autopilot {
     /// The last vehicle seen (by a step or a command); its time is "now".
     view: VehicleView,
     events: EventQueue,
+    /// Geofence, rally points, the return's plan and the failsafes (`safety.rs`).
+    safety: safety::Safety,
+    /// Manual control (MANUAL_CONTROL as RC): the sticks and the present / lost state.
+    manual: ManualControl,
+    /// The RC-loss failsafe.
+    rc_failsafe: RcLossFailsafe,
+    /// The attitude-level stick modes' state (heading setpoint, altitude held).
+    stick_state: AttitudeModeState,
+    /// Offboard attitude: the heading slewed toward the setpoint's.
+    offboard_yaw_sp_rad: Option<f64>,
+    /// Position mode: the altitude held while the horizontal sticks move the vehicle.
+    position_z_hold_m: Option<f64>,
+    /// The last airborne step drove the attitude law (the reference generator is stale).
+    attitude_level: bool,
+    /// The climb rate an attitude-level drive asks for (the land detector's descent intent).
+    attitude_climb_sp_mps: Option<f64>,
 }
 
 impl Autopilot {
@@ -139,10 +174,20 @@ impl Autopilot {
             offboard: OffboardStream::new(),
             mission: MissionExecutor::new(ExecConfig::default(), home),
             motor_failed: [false; 4],
+            sensor_failures: crate::sensors::failure::SensorFailures::NONE,
+            nav_failsafe: super::nav_failsafe::NavFailsafeState::default(),
             crashed: false,
             liftoff_hold_m: None,
             view: VehicleView::default(),
             events: EventQueue::new(),
+            safety: safety::Safety::default(),
+            manual: ManualControl::new(),
+            rc_failsafe: RcLossFailsafe::new(),
+            stick_state: AttitudeModeState::default(),
+            position_z_hold_m: None,
+            offboard_yaw_sp_rad: None,
+            attitude_level: false,
+            attitude_climb_sp_mps: None,
         }
     }
 
@@ -281,6 +326,7 @@ impl Autopilot {
         };
         self.mission = MissionExecutor::new(config, self.home);
         self.mission.load(items);
+        self.safety.route = crate::autopilot::rtl::MissionRoute::from_items(items, &self.home);
         if let Some(m) = self.mode.mission_mut() {
             m.setpoint = None;
             self.change_mode(
@@ -337,6 +383,9 @@ impl Autopilot {
                 self.disarm("Disarmed after crash");
             }
         }
+        self.step_nav_failsafe(view, params);
+        self.step_safety(view, params);
+        self.step_manual(view, params);
         if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }
@@ -359,13 +408,13 @@ impl Autopilot {
                 // commanded moments try to change, and the observer integrates the difference),
                 // as a real autopilot's integrators would.
                 let lifted = !view.on_ground && view.pos_m.z >= LIFTOFF_CLEARANCE_M;
-                if !lifted && frac < LIFTOFF_TIMEOUT_FRAC && self.wants_takeoff() {
+                if !lifted && frac < LIFTOFF_TIMEOUT_FRAC && self.wants_takeoff(params) {
                     let past_s = (elapsed_s - spool_s).max(0.0);
                     let extra = (LIFTOFF_THRUST_FRAC - 1.0) * (past_s / LIFTOFF_RAMP_S).min(1.0);
                     let u1 = view.hover_thrust_n * (frac.clamp(0.0, 1.0) + extra);
                     return DriveRequest::Open([u1, 0.0, 0.0, 0.0]);
                 }
-                if !self.wants_takeoff() {
+                if !self.wants_takeoff(params) {
                     self.phase = Phase::Ground {
                         since_us: view.time_us,
                         landed: false,
@@ -418,7 +467,7 @@ impl Autopilot {
             };
             return DriveRequest::Idle;
         }
-        if self.wants_takeoff() && !self.crashed {
+        if self.wants_takeoff(params) && !self.crashed {
             self.phase = Phase::Spool {
                 start_us: view.time_us,
             };
@@ -448,7 +497,9 @@ impl Autopilot {
             vel_mps: view.vel_mps,
             thrust_n: view.thrust_n,
             hover_thrust_n: view.hover_thrust_n,
-            setpoint_vel_z_mps: self.refgen.current().vel_mps.z,
+            setpoint_vel_z_mps: self
+                .attitude_climb_sp_mps
+                .unwrap_or(self.refgen.current().vel_mps.z),
         };
         if !self.land_detector.update(&input) {
             return false;
