@@ -352,6 +352,16 @@ impl ReferenceGenerator {
         self.yaw_target_rad
     }
 
+    /// Within `tol_m` of its position target and slower than `tol_m` per second: arrived, for a
+    /// mode's timers (a hold time, a land delay), while `settled`'s exponential tail may still run.
+    pub fn arrived(&self, tol_m: f64) -> bool {
+        let Target::Position(p) = self.target else {
+            return false;
+        };
+        let r = self.current();
+        self.pass.is_none() && (r.pos_m - p).norm() < tol_m && r.vel_mps.norm() < tol_m
+    }
+
     /// True when the carrot and the output are at rest on a position target.
     pub fn settled(&self) -> bool {
         let Target::Position(p) = self.target else {

@@ -12,6 +12,9 @@ use crate::autopilot::rtl::{
     self, AltitudeRule, Choice, DestinationKind, ReturnPath, ReturnPlan, mission_path,
 };
 
+/// Close enough to the loiter point for the land delay to run (m, and m/s).
+const RETURN_ARRIVED_M: f64 = 0.05;
+
 impl Autopilot {
     fn set_return_phase(&mut self, phase: ReturnPhase) {
         if let Some(r) = self.mode.return_mut() {
@@ -124,7 +127,9 @@ impl Autopilot {
                 }
             }
             ReturnPhase::Loiter => {
-                if self.refgen.settled() {
+                // RTL_LAND_DELAY counts from arriving at RTL_DESCEND_ALT, not from the end of
+                // the reference's tail.
+                if self.refgen.arrived(RETURN_ARRIVED_M) {
                     if !plan.over_destination {
                         // Down on the approach: now over the destination itself.
                         plan.over_destination = true;
