@@ -42,9 +42,11 @@ fn square_through_gusts_chadc_tracks_within_a_metre_smc_does_not() {
             .map(|l| l.max_tracking_error_m)
             .fold(0.0, f64::max)
     };
-    // Golden bounds with margin: CHADC-sat's worst leg is 0.77 m (the leg flown into the failure
-    // and the returning gust), SMC's 2.79 m.
-    assert!(worst(&chadc) < 1.0, "CHADC worst leg {}", worst(&chadc));
+    // Golden bounds with margin: CHADC-sat's worst leg is 1.00 m (the leg flown into the failure
+    // and the returning gust), SMC's 3.73 m. Since the reference generator flies through corners
+    // at PX4's corner speed (issue 9) the gust and the failure meet the vehicle at speed: 0.77 m
+    // before it. 1.2 m leaves 20 % for integrator changes; SMC must stay more than 2x worse.
+    assert!(worst(&chadc) < 1.2, "CHADC worst leg {}", worst(&chadc));
     assert!(
         worst(&smc) > 2.0 * worst(&chadc),
         "SMC {} vs CHADC {}",
