@@ -31,9 +31,9 @@ use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod manual_flight;
 mod return_flight;
 mod safety;
-mod manual_flight;
 #[cfg(test)]
 mod safety_tests;
 #[cfg(test)]

@@ -66,7 +66,7 @@ impl Script {
                     };
                     self.view.on_ground = r.pos_m.z <= 0.0;
                 }
-                DriveRequest::Idle => {}
+                DriveRequest::Idle | DriveRequest::Attitude(_) => {}
             }
             self.track.push(self.view.pos_m);
         }
