@@ -17,7 +17,7 @@ use std::net::SocketAddr;
 
 use super::config::VehicleConfig;
 use super::vehicle::Vehicle;
-use crate::link::peers::{self, PeerSet};
+use crate::link::peers::{self, Adopted, PeerSet};
 use crate::link::signing::SigningKey;
 use crate::link::{Link, LinkKind, MissionBroadcast, Outbox};
 
@@ -160,7 +160,7 @@ impl Station {
                 links: KINDS.map(|kind| LinkOutput {
                     kind,
                     dest: remotes[slot(kind)],
-                    dests: Vec::with_capacity(peers::MAX_PEERS),
+                    dests: Vec::with_capacity(peers::MAX_PEERS + 1),
                     frames: Outbox::new(),
                 }),
             },
@@ -202,13 +202,19 @@ impl Station {
         // spoofed frames never take the telemetry.
         p.link
             .handle_datagram(datagram, now_us, &mut self.vehicle, &mut out.frames);
+        let mut refused = false;
         if p.link.guard().qualified() {
-            p.peers.adopt(from, now_us);
+            refused = p.peers.adopt(from, now_us) == Adopted::Full;
         } else if out.frames.rx_frames().next().is_some() {
             p.peers.heard(from, now_us);
         }
         log_peer_changes(link, &mut p.peers, now_us);
         fill_dests(&p.peers, out);
+        // A qualifying sender the full set cannot take yet still gets the answers to what it
+        // asked (PX4 answers whoever asks); only the telemetry waits for a free slot.
+        if refused {
+            out.dests.push(from);
+        }
         if let Some(key) = p.link.take_key_change() {
             self.on_key_change(i, key);
         }
@@ -663,6 +669,35 @@ mod tests {
             [SocketAddr::from(API_REMOTE)],
             "the configured remote stays while nobody else speaks"
         );
+    }
+
+    #[test]
+    fn a_sender_the_full_peer_set_refuses_still_gets_its_answers_but_no_telemetry() {
+        let attacker = |port: u16| SocketAddr::from(([127, 0, 0, 1], port));
+        let mut st = station();
+        st.tick();
+        // The configured remote plus three clients still speaking fill the set.
+        for port in 50_001..=50_003 {
+            st.on_datagram(LinkKind::Api, &datagram(&gcs_heartbeat()), attacker(port));
+        }
+        assert_eq!(st.peers(LinkKind::Api).count(), peers::MAX_PEERS);
+        let late = attacker(50_010);
+        let ask = command(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let out = st.on_datagram(LinkKind::Api, &datagram(&ask), late);
+        let api = out.link(LinkKind::Api);
+        assert!(api.dests().contains(&late), "{:?}", api.dests());
+        assert!(
+            sent(api)
+                .iter()
+                .any(|(_, m)| matches!(m, MavMessage::COMMAND_ACK(a) if a.command == MavCmd::MAV_CMD_REQUEST_MESSAGE)),
+            "the answer is in the output"
+        );
+        assert!(!st.peers(LinkKind::Api).any(|a| a == late));
+        let out = st.tick();
+        assert!(!out.link(LinkKind::Api).dests().contains(&late));
     }
 
     #[test]
