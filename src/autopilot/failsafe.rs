@@ -1,4 +1,5 @@
-//! PX4's failsafes for data-link loss, the battery, the geofence and offboard loss, as a pure
+//! PX4's failsafes for manual-control (RC) loss, data-link loss, the battery, the geofence and
+//! offboard loss, as a pure
 //! function of time and state ([`Failsafe::update`]): each tick the conditions in, the
 //! action to take out (a mode to switch to, or back to the mode the user had), with the texts
 //! PX4 sends. The commander applies the decision (`commander/safety.rs`).
@@ -14,6 +15,10 @@
 //!   never clears;
 //! - a user mode change during a failsafe takes over: the active conditions only warn until
 //!   they clear and come back;
+//! - already in Land, a Return or Land only warns; already in Return, a Return only warns;
+//! - manual-control loss (NAV_RCL_ACT) needs manual control seen since arming; ignored with
+//!   COM_RC_IN_MODE 4 and in the modes COM_RCL_EXCEPT names (of the user's mode); NAV_RCL_ACT 7
+//!   is no failsafe at all (the commander switches to Hold as a plain mode change);
 //! - data-link loss (NAV_DLL_ACT) needs a ground station seen before and COM_DL_LOSS_T without
 //!   its heartbeat; ignored when disarmed, in Land, and in the modes COM_DLL_EXCEPT names;
 //! - the battery acts at a level worse than at arming only (COM_LOW_BAT_ACT: 0 warn, 2 land,
@@ -149,6 +154,12 @@ pub(crate) const HOLD_FOR: [&str; 26] = [
 /// The failsafe parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Config {
+    /// NAV_RCL_ACT (7, Hold without a failsafe, is None here).
+    pub rcl_action: Action,
+    /// COM_RCL_EXCEPT (bit 0 Mission, 1 Hold and auto modes, 2 Offboard).
+    pub rcl_except: i32,
+    /// COM_RC_IN_MODE is not 4 (manual control loss is checked at all).
+    pub rc_checked: bool,
     /// COM_DL_LOSS_T (s).
     pub dl_loss_t_s: f64,
     /// NAV_DLL_ACT.
@@ -169,6 +180,9 @@ impl Config {
     /// From the parameter table.
     pub fn from_params(p: &ParamTable) -> Self {
         Config {
+            rcl_action: Action::from_nav_act(p.i(Param::NavRclAct)),
+            rcl_except: p.i(Param::ComRclExcept),
+            rc_checked: p.i(Param::ComRcInMode) != 4,
             dl_loss_t_s: p.f(Param::ComDlLossT),
             dll_action: Action::from_nav_act(p.i(Param::NavDllAct)),
             dll_except: p.i(Param::ComDllExcept),
@@ -191,6 +205,8 @@ pub struct Input {
     pub in_air: bool,
     /// The current mode.
     pub mode: FlightMode,
+    /// Manual control (MANUAL_CONTROL sticks) present.
+    pub rc_present: bool,
     /// When the last ground station HEARTBEAT arrived, if ever.
     pub gcs_heartbeat_us: Option<u64>,
     /// The battery's warning level.
@@ -208,9 +224,10 @@ enum Cause {
     Battery = 1,
     Geofence = 2,
     Offboard = 3,
+    ManualControl = 4,
 }
 
-const CAUSES: usize = 4;
+const CAUSES: usize = 5;
 
 /// One condition's state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -254,6 +271,8 @@ pub struct Failsafe {
     gcs_lost: bool,
     battery_at_arming: BatteryWarning,
     battery_seen: BatteryWarning,
+    /// Manual control seen since arming (lost at arming is ignored until seen once).
+    rc_seen_since_arming: bool,
     was_armed: bool,
     /// The action in force (the mode the failsafe put the vehicle in), if any.
     engaged: Option<Action>,
@@ -261,6 +280,18 @@ pub struct Failsafe {
     pending: Option<(Action, u64)>,
     /// The mode the user had when the failsafe engaged.
     user_mode: Option<FlightMode>,
+}
+
+/// Whether `mode` is one a COM_RCL_EXCEPT / COM_DLL_EXCEPT bitmask excepts (bit 0 Mission, bit 1
+/// Hold and the other auto modes, bit 2 Offboard).
+fn excepted(mode: FlightMode, bits: i32) -> bool {
+    let bit = match mode {
+        FlightMode::Mission => 0,
+        FlightMode::Hold | FlightMode::Takeoff | FlightMode::Land | FlightMode::Return => 1,
+        FlightMode::Offboard => 2,
+        _ => return false,
+    };
+    bits & (1 << bit) != 0
 }
 
 impl Failsafe {
@@ -307,6 +338,7 @@ impl Failsafe {
         let mut d = Decision::default();
         if inp.armed && !self.was_armed {
             self.battery_at_arming = inp.battery;
+            self.rc_seen_since_arming = false;
         }
         if !inp.armed {
             // Disarm clears everything.
@@ -327,18 +359,21 @@ impl Failsafe {
         self.track_battery_texts(inp, &mut d);
         let user_mode = self.user_mode.unwrap_or(inp.mode);
 
+        // Manual control.
+        self.rc_seen_since_arming |= inp.rc_present;
+        let rc = !inp.rc_present
+            && self.rc_seen_since_arming
+            && cfg.rc_checked
+            && cfg.rcl_action != Action::None
+            && !excepted(user_mode, cfg.rcl_except);
+        self.set(Cause::ManualControl, rc, cfg.rcl_action);
+
         // Data link.
-        let excepted = match user_mode {
-            FlightMode::Mission => cfg.dll_except & 1 != 0,
-            FlightMode::Offboard => cfg.dll_except & 4 != 0,
-            FlightMode::Hold | FlightMode::Takeoff | FlightMode::Return => cfg.dll_except & 2 != 0,
-            _ => false,
-        };
         let dl = self.gcs_lost
             && inp.in_air
             && cfg.dll_action != Action::None
             && inp.mode != FlightMode::Land
-            && !excepted;
+            && !excepted(user_mode, cfg.dll_except);
         self.set(Cause::DataLink, dl, cfg.dll_action);
 
         // Battery: the configured action only below the level at arming.
@@ -370,13 +405,22 @@ impl Failsafe {
         );
 
         // The action: the most severe of the conditions not taken over.
-        let want = self
+        let mut want = self
             .slots
             .iter()
             .filter(|s| !s.taken_over)
             .filter_map(|s| s.action)
             .max()
             .unwrap_or(Action::None);
+        // The user's mode already does it: warn only.
+        let redundant = match inp.mode {
+            FlightMode::Land => matches!(want, Action::Return | Action::Land),
+            FlightMode::Return => want == Action::Return,
+            _ => false,
+        };
+        if redundant && self.engaged.is_none() && self.pending.is_none() {
+            want = Action::Warn;
+        }
 
         if want <= Action::Warn {
             if self.engaged.is_some() || self.pending.is_some() {
@@ -501,6 +545,7 @@ mod tests {
             armed: true,
             in_air: true,
             mode,
+            rc_present: false,
             gcs_heartbeat_us: Some((t_s * 1e6) as u64),
             battery: BatteryWarning::None,
             breach: None,
@@ -536,6 +581,184 @@ mod tests {
             t += 0.1;
         }
         out
+    }
+
+    /// Manual control present until `until_s` (and from `back_s` on, if given).
+    fn rc_until(until_s: f64, back_s: Option<f64>) -> impl Fn(&mut Input) {
+        move |i: &mut Input| {
+            let t = i.now_us as f64 * 1e-6;
+            i.rc_present = t < until_s || back_s.is_some_and(|b| t >= b);
+        }
+    }
+
+    /// The acting decisions of a log: (time, action).
+    fn acts(log: &[(f64, Decision)]) -> Vec<(f64, Action)> {
+        log.iter()
+            .filter_map(|(t, d)| d.act.map(|a| (*t, a)))
+            .collect()
+    }
+
+    #[test]
+    fn rc_loss_holds_for_com_fail_act_t_then_returns_and_stays_after_the_sticks_return() {
+        let c = cfg();
+        assert_eq!(c.rcl_action, Action::Return, "NAV_RCL_ACT default 2");
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        let log = run(&mut fs, &c, 0.0, 12.0, &mut mode, rc_until(2.0, Some(9.0)));
+        let a = acts(&log);
+        assert_eq!(a.len(), 2, "{log:?}");
+        assert_eq!(a[0].1, Action::Hold);
+        assert!((a[0].0 - 2.0).abs() < 0.15, "{a:?}");
+        assert_eq!(a[1].1, Action::Return);
+        assert!((a[1].0 - 7.0).abs() < 0.15, "COM_FAIL_ACT_T 5 s: {a:?}");
+        let texts: Vec<&str> = log.iter().flat_map(|(_, d)| d.texts()).collect();
+        assert_eq!(
+            texts,
+            [
+                "Failsafe activated: entering Hold for 5 seconds",
+                "Failsafe activated: switching to Return"
+            ]
+        );
+        // The sticks came back at 9 s: Return stays until the pilot switches.
+        assert_eq!(mode, FlightMode::Return);
+        assert!(fs.engaged());
+    }
+
+    #[test]
+    fn rc_loss_actions_without_delay_and_a_regain_in_the_delay_restores_the_mode() {
+        for (nav_rcl_act, want) in [
+            (1, Action::Hold),
+            (3, Action::Hold),
+            (5, Action::Terminate),
+            (6, Action::Disarm),
+        ] {
+            let c = Config {
+                rcl_action: Action::from_nav_act(nav_rcl_act),
+                ..cfg()
+            };
+            let mut fs = Failsafe::new();
+            let mut mode = FlightMode::Position;
+            let a = acts(&run(&mut fs, &c, 0.0, 1.0, &mut mode, rc_until(0.5, None)));
+            // Land (3) is delayed: Hold first.
+            assert_eq!(
+                a.first().map(|x| x.1),
+                Some(want),
+                "NAV_RCL_ACT {nav_rcl_act}"
+            );
+        }
+        // NAV_RCL_ACT 7 is no failsafe here (the commander's plain Hold).
+        let c = Config {
+            rcl_action: Action::from_nav_act(7),
+            ..cfg()
+        };
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        assert!(run(&mut fs, &c, 0.0, 3.0, &mut mode, rc_until(0.5, None)).is_empty());
+        // COM_FAIL_ACT_T 0: Return at once.
+        let c = Config {
+            fail_act_t_s: 0.0,
+            ..cfg()
+        };
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        let a = acts(&run(&mut fs, &c, 0.0, 1.0, &mut mode, rc_until(0.5, None)));
+        assert_eq!(a.iter().map(|x| x.1).collect::<Vec<_>>(), [Action::Return]);
+        // Lost at 1 s, back at 3 s (inside the 5 s delay): Hold ends, Position again.
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        let log = run(
+            &mut fs,
+            &cfg(),
+            0.0,
+            10.0,
+            &mut mode,
+            rc_until(1.0, Some(3.0)),
+        );
+        assert_eq!(
+            acts(&log).iter().map(|x| x.1).collect::<Vec<_>>(),
+            [Action::Hold]
+        );
+        let restore = log
+            .iter()
+            .find(|(_, d)| d.restore.is_some())
+            .expect("restored");
+        assert!((restore.0 - 3.0).abs() < 0.15);
+        assert_eq!(mode, FlightMode::Position);
+        assert!(!fs.engaged());
+    }
+
+    #[test]
+    fn rc_loss_is_ignored_when_excepted_never_seen_disabled_redundant_or_taken_over() {
+        let c = cfg();
+        // COM_RCL_EXCEPT bits: 0 Mission, 1 Hold and the auto modes, 2 Offboard.
+        for (bit, m) in [
+            (0, FlightMode::Mission),
+            (1, FlightMode::Hold),
+            (1, FlightMode::Takeoff),
+            (2, FlightMode::Offboard),
+        ] {
+            let ex = Config {
+                rcl_except: 1 << bit,
+                ..c
+            };
+            let mut fs = Failsafe::new();
+            let mut mode = m;
+            assert!(run(&mut fs, &ex, 0.0, 10.0, &mut mode, rc_until(1.0, None)).is_empty());
+            let mut fs = Failsafe::new();
+            let mut mode = m;
+            let a = acts(&run(&mut fs, &c, 0.0, 10.0, &mut mode, rc_until(1.0, None)));
+            assert_eq!(a.len(), 2, "{m:?} without its bit fails safe: {a:?}");
+        }
+        // Never seen since arming (offboard without sticks): ignored.
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Offboard;
+        assert!(run(&mut fs, &c, 0.0, 10.0, &mut mode, |_| {}).is_empty());
+        // COM_RC_IN_MODE 4.
+        let off = Config {
+            rc_checked: false,
+            ..c
+        };
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        assert!(run(&mut fs, &off, 0.0, 10.0, &mut mode, rc_until(1.0, None)).is_empty());
+        // Already returning, or landing: a Return only warns.
+        for m in [FlightMode::Return, FlightMode::Land] {
+            let mut fs = Failsafe::new();
+            let mut mode = m;
+            assert!(acts(&run(&mut fs, &c, 0.0, 10.0, &mut mode, rc_until(1.0, None))).is_empty());
+            assert_eq!(mode, m);
+        }
+        // The pilot changes mode during the delay: no Return follows.
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        run(&mut fs, &c, 0.0, 2.0, &mut mode, rc_until(1.0, None));
+        assert_eq!(mode, FlightMode::Hold);
+        fs.user_mode_change();
+        let mut mode = FlightMode::Altitude;
+        assert!(acts(&run(&mut fs, &c, 2.0, 12.0, &mut mode, rc_until(1.0, None))).is_empty());
+    }
+
+    #[test]
+    fn rc_loss_and_a_worse_condition_together_take_the_more_severe_action() {
+        // RC loss asks for Hold, the emergency battery for Land: Land wins (after the Hold).
+        let c = Config {
+            rcl_action: Action::Hold,
+            low_bat_act: 2,
+            ..cfg()
+        };
+        let mut fs = Failsafe::new();
+        let mut mode = FlightMode::Position;
+        let log = run(&mut fs, &c, 0.0, 10.0, &mut mode, |i: &mut Input| {
+            let t = i.now_us as f64 * 1e-6;
+            i.rc_present = t < 1.0;
+            if t >= 3.0 {
+                i.battery = BatteryWarning::Emergency;
+            }
+        });
+        let a = acts(&log);
+        assert_eq!(a.first().map(|x| x.1), Some(Action::Hold), "{a:?}");
+        assert_eq!(a.last().map(|x| x.1), Some(Action::Land), "{a:?}");
+        assert_eq!(mode, FlightMode::Land);
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Manual control as PX4 has it: MANUAL_CONTROL taken as an RC source, the RC present / lost
 //! state (COM_RC_LOSS_T), PX4's stick shaping (deadzone and expo), what the sticks ask for in
-//! Position, Altitude, Stabilized and Acro, and the RC-loss failsafe (NAV_RCL_ACT,
-//! COM_RCL_EXCEPT, COM_FAIL_ACT_T).
+//! Position, Altitude, Stabilized and Acro. The RC-loss failsafe (NAV_RCL_ACT, COM_RCL_EXCEPT,
+//! COM_FAIL_ACT_T) is one condition of [`super::failsafe`], beside data-link loss and the rest.
 //!
 //! Pure: time, the parameters and the measured vehicle are passed in; nothing here changes a
 //! mode. The commander asks these functions what to do and does it through its one mode-change
@@ -39,9 +39,6 @@ pub const ALT_VEL_I_MAX: f64 = 3.0;
 /// Gravity for the vertical loop's feed-forward (m/s^2; the paper's value; the integral takes
 /// up a plant with another).
 const GRAVITY_MPS2: f64 = 9.81;
-/// The RC-loss failsafe's delay texts (COM_FAIL_ACT_T rounded to whole seconds, at most 25):
-/// the same texts as every other failsafe's.
-use super::failsafe::HOLD_FOR as HOLD_DELAY_TEXTS;
 
 /// The sticks, as PX4's `manual_control_setpoint` has them (throttle kept 0..1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,12 +120,8 @@ pub struct ManualConfig {
     pub rc_loss_timeout_us: u64,
     /// COM_RC_IN_MODE.
     pub rc_in_mode: i32,
-    /// NAV_RCL_ACT.
+    /// NAV_RCL_ACT (the failsafe reads it too; 7 is the commander's plain switch to Hold).
     pub rcl_act: i32,
-    /// COM_RCL_EXCEPT.
-    pub rcl_except: i32,
-    /// COM_FAIL_ACT_T (s).
-    pub fail_act_t_s: f64,
     /// MPC_HOLD_DZ.
     pub hold_dz: f64,
     /// MPC_XY_MAN_EXPO.
@@ -176,8 +169,6 @@ impl ManualConfig {
             rc_loss_timeout_us: (p.f(Param::ComRcLossT).max(0.0) * 1e6) as u64,
             rc_in_mode: p.i(Param::ComRcInMode),
             rcl_act: p.i(Param::NavRclAct),
-            rcl_except: p.i(Param::ComRclExcept),
-            fail_act_t_s: p.f(Param::ComFailActT),
             hold_dz: p.f(Param::MpcHoldDz),
             xy_expo: p.f(Param::MpcXyManExpo),
             z_expo: p.f(Param::MpcZManExpo),
@@ -504,189 +495,6 @@ fn descent_intent(thrust: f64, hover: f64) -> f64 {
     if thrust < 0.9 * hover { -1.0 } else { 0.0 }
 }
 
-/// NAV_RCL_ACT.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RcLossAction {
-    /// 1: Hold.
-    Hold,
-    /// 2: Return.
-    Return,
-    /// 3: Land.
-    Land,
-    /// 5: Terminate (the rotors stop: this vehicle disarms in the air).
-    Terminate,
-    /// 6: Disarm.
-    Disarm,
-    /// 7: Hold as a plain mode change, no failsafe.
-    HoldNoFailsafe,
-}
-
-impl RcLossAction {
-    /// From NAV_RCL_ACT (an unknown value, 4, is Return: PX4's default).
-    pub fn from_param(v: i32) -> Self {
-        match v {
-            1 => RcLossAction::Hold,
-            3 => RcLossAction::Land,
-            5 => RcLossAction::Terminate,
-            6 => RcLossAction::Disarm,
-            7 => RcLossAction::HoldNoFailsafe,
-            _ => RcLossAction::Return,
-        }
-    }
-}
-
-/// Which COM_RCL_EXCEPT class a mode belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ModeClass {
-    /// The stick modes (never excepted).
-    Manual,
-    /// Mission (bit 0).
-    Mission,
-    /// Hold and the other auto modes: Takeoff, Land, Return (bit 1).
-    Auto,
-    /// Offboard (bit 2).
-    Offboard,
-}
-
-/// What the failsafe wants done now.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RcLossDecision {
-    /// Switch to Hold and say this ("entering Hold for N seconds"); the action follows.
-    HoldFirst(&'static str),
-    /// Take the action now.
-    Act(RcLossAction),
-    /// Only say it (the vehicle is already doing what the action would do).
-    Warn,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-enum Phase {
-    #[default]
-    Idle,
-    /// Holding until `until_us`, then `action`.
-    Delay { until_us: u64, action: RcLossAction },
-    /// Acted (or taken over by the pilot): nothing more until manual control returns or the
-    /// vehicle disarms.
-    Done,
-}
-
-/// The RC-loss failsafe, a function of time and state (PX4's `manual_control_signal_lost`):
-///
-/// - armed, manual control lost, and manual control seen since arming (lost at arming means
-///   ignored until seen once); COM_RC_IN_MODE 4 disables it;
-/// - not in a mode COM_RCL_EXCEPT excepts (bit 0 Mission, bit 1 Hold and the auto modes, bit 2
-///   Offboard);
-/// - NAV_RCL_ACT picks the action; Return and Land wait COM_FAIL_ACT_T in Hold first (not when
-///   it is 0.1 s or less); Hold, Disarm and Terminate act at once; 7 switches to Hold as a plain
-///   mode change; Return while returning, and Return or Land while landing, only warn;
-/// - a pilot's mode change during the delay takes over; manual control back clears it.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RcLossFailsafe {
-    phase: Phase,
-    seen_since_arming: bool,
-}
-
-/// The failsafe's view of the vehicle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RcLossInput {
-    /// Now (µs).
-    pub now_us: u64,
-    /// Armed.
-    pub armed: bool,
-    /// Manual control present.
-    pub present: bool,
-    /// The mode's COM_RCL_EXCEPT class.
-    pub class: ModeClass,
-    /// In Return.
-    pub returning: bool,
-    /// In Land (or Return's landing).
-    pub landing: bool,
-}
-
-impl RcLossFailsafe {
-    /// Inactive.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Whether the delay (Hold before the action) is running.
-    pub fn delaying(&self) -> bool {
-        matches!(self.phase, Phase::Delay { .. })
-    }
-
-    /// Whether the failsafe has engaged (delay running or acted) and not cleared yet.
-    pub fn engaged(&self) -> bool {
-        self.phase != Phase::Idle
-    }
-
-    /// A pilot's mode change: during the delay it takes over (no action follows).
-    pub fn user_takeover(&mut self) {
-        if self.delaying() {
-            self.phase = Phase::Done;
-        }
-    }
-
-    /// One step.
-    pub fn update(&mut self, i: &RcLossInput, c: &ManualConfig) -> Option<RcLossDecision> {
-        if !i.armed {
-            self.phase = Phase::Idle;
-            self.seen_since_arming = i.present;
-            return None;
-        }
-        if i.present {
-            self.seen_since_arming = true;
-            self.phase = Phase::Idle;
-            return None;
-        }
-        if !self.seen_since_arming || c.rc_in_mode == 4 {
-            return None;
-        }
-        match self.phase {
-            Phase::Done => None,
-            Phase::Delay { until_us, action } => {
-                if i.now_us >= until_us {
-                    self.phase = Phase::Done;
-                    Some(RcLossDecision::Act(action))
-                } else {
-                    None
-                }
-            }
-            Phase::Idle => {
-                let bit = match i.class {
-                    ModeClass::Manual => None,
-                    ModeClass::Mission => Some(0),
-                    ModeClass::Auto => Some(1),
-                    ModeClass::Offboard => Some(2),
-                };
-                if bit.is_some_and(|b| c.rcl_except & (1 << b) != 0) {
-                    return None;
-                }
-                let action = RcLossAction::from_param(c.rcl_act);
-                self.phase = Phase::Done;
-                let redundant = match action {
-                    RcLossAction::Return => i.returning || i.landing,
-                    RcLossAction::Land => i.landing,
-                    _ => false,
-                };
-                if redundant {
-                    return Some(RcLossDecision::Warn);
-                }
-                match action {
-                    RcLossAction::Return | RcLossAction::Land if c.fail_act_t_s > 0.1 => {
-                        let secs = c.fail_act_t_s.round().clamp(0.0, 25.0) as usize;
-                        self.phase = Phase::Delay {
-                            until_us: i.now_us + (c.fail_act_t_s * 1e6) as u64,
-                            action,
-                        };
-                        Some(RcLossDecision::HoldFirst(HOLD_DELAY_TEXTS[secs]))
-                    }
-                    _ => Some(RcLossDecision::Act(action)),
-                }
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -736,7 +544,7 @@ mod tests {
             (c.vel_manual_mps, c.climb_max_mps, c.descent_max_mps),
             (10.0, 3.0, 1.5)
         );
-        assert_eq!((c.rcl_act, c.rcl_except, c.rc_in_mode), (2, 0, 1));
+        assert_eq!((c.rcl_act, c.rc_in_mode), (2, 1));
     }
 
     #[test]
@@ -959,172 +767,5 @@ mod tests {
             assert!(!m.receive(fwd, 0, &off));
             assert!(!m.present_at(0, &off));
         }
-    }
-
-    /// Scripted time: `steps` of 10 ms from `t0_us`, the failsafe fed `present(t)`.
-    fn run(
-        fs: &mut RcLossFailsafe,
-        c: &ManualConfig,
-        t0_us: u64,
-        steps: u64,
-        base: RcLossInput,
-        present: impl Fn(u64) -> bool,
-    ) -> Vec<(u64, RcLossDecision)> {
-        (0..steps)
-            .filter_map(|k| {
-                let now_us = t0_us + k * 10_000;
-                let i = RcLossInput {
-                    now_us,
-                    present: present(now_us),
-                    ..base
-                };
-                fs.update(&i, c).map(|d| (now_us, d))
-            })
-            .collect()
-    }
-
-    fn flying(class: ModeClass) -> RcLossInput {
-        RcLossInput {
-            now_us: 0,
-            armed: true,
-            present: true,
-            class,
-            returning: false,
-            landing: false,
-        }
-    }
-
-    #[test]
-    fn rc_loss_holds_for_com_fail_act_t_then_returns() {
-        let c = cfg();
-        let mut fs = RcLossFailsafe::new();
-        // RC until 2 s, then lost for good.
-        let got = run(&mut fs, &c, 0, 1000, flying(ModeClass::Manual), |t| {
-            t < 2_000_000
-        });
-        assert_eq!(
-            got,
-            vec![
-                (
-                    2_000_000,
-                    RcLossDecision::HoldFirst("Failsafe activated: entering Hold for 5 seconds")
-                ),
-                (7_000_000, RcLossDecision::Act(RcLossAction::Return)),
-            ]
-        );
-        assert!(fs.engaged() && !fs.delaying());
-    }
-
-    #[test]
-    fn rc_loss_actions_without_delay_and_regain_clears() {
-        for (act, want) in [
-            (1, RcLossAction::Hold),
-            (6, RcLossAction::Disarm),
-            (5, RcLossAction::Terminate),
-            (7, RcLossAction::HoldNoFailsafe),
-        ] {
-            let c = ManualConfig {
-                rcl_act: act,
-                ..cfg()
-            };
-            let mut fs = RcLossFailsafe::new();
-            let got = run(&mut fs, &c, 0, 100, flying(ModeClass::Manual), |t| {
-                t < 100_000
-            });
-            assert_eq!(
-                got,
-                vec![(100_000, RcLossDecision::Act(want))],
-                "NAV_RCL_ACT {act}"
-            );
-        }
-        // COM_FAIL_ACT_T 0: Return at once.
-        let c = ManualConfig {
-            fail_act_t_s: 0.0,
-            ..cfg()
-        };
-        let mut fs = RcLossFailsafe::new();
-        let got = run(&mut fs, &c, 0, 100, flying(ModeClass::Manual), |t| {
-            t < 100_000
-        });
-        assert_eq!(
-            got,
-            vec![(100_000, RcLossDecision::Act(RcLossAction::Return))]
-        );
-        // Lost, back within the delay: no action; lost again: a fresh delay.
-        let c = cfg();
-        let mut fs = RcLossFailsafe::new();
-        let gap = |t: u64| !(1_000_000..3_000_000).contains(&t) && t < 5_000_000;
-        let got = run(&mut fs, &c, 0, 1500, flying(ModeClass::Manual), gap);
-        let kinds: Vec<_> = got
-            .iter()
-            .map(|(t, d)| (*t, matches!(d, RcLossDecision::Act(_))))
-            .collect();
-        assert_eq!(
-            kinds,
-            vec![(1_000_000, false), (5_000_000, false), (10_000_000, true)]
-        );
-    }
-
-    #[test]
-    fn rc_loss_is_ignored_when_excepted_never_seen_disabled_or_taken_over() {
-        let c = cfg();
-        let lost_at_1s = |t: u64| t < 1_000_000;
-        // COM_RCL_EXCEPT bits: 0 Mission, 1 Hold/auto, 2 Offboard.
-        for (bit, class) in [
-            (0, ModeClass::Mission),
-            (1, ModeClass::Auto),
-            (2, ModeClass::Offboard),
-        ] {
-            let ex = ManualConfig {
-                rcl_except: 1 << bit,
-                ..c
-            };
-            let mut fs = RcLossFailsafe::new();
-            assert!(run(&mut fs, &ex, 0, 300, flying(class), lost_at_1s).is_empty());
-            // The same mode without the bit fails safe.
-            let mut fs = RcLossFailsafe::new();
-            assert_eq!(run(&mut fs, &c, 0, 300, flying(class), lost_at_1s).len(), 1);
-        }
-        // Never seen since arming (offboard tests without sticks): ignored.
-        let mut fs = RcLossFailsafe::new();
-        assert!(run(&mut fs, &c, 0, 300, flying(ModeClass::Offboard), |_| false).is_empty());
-        // Disarmed: nothing.
-        let mut fs = RcLossFailsafe::new();
-        let ground = RcLossInput {
-            armed: false,
-            ..flying(ModeClass::Manual)
-        };
-        assert!(run(&mut fs, &c, 0, 300, ground, lost_at_1s).is_empty());
-        // COM_RC_IN_MODE 4.
-        let off = ManualConfig { rc_in_mode: 4, ..c };
-        let mut fs = RcLossFailsafe::new();
-        assert!(run(&mut fs, &off, 0, 300, flying(ModeClass::Manual), lost_at_1s).is_empty());
-        // Already returning: Return only warns.
-        let mut fs = RcLossFailsafe::new();
-        let ret = RcLossInput {
-            returning: true,
-            ..flying(ModeClass::Auto)
-        };
-        assert_eq!(
-            run(&mut fs, &c, 0, 300, ret, lost_at_1s),
-            vec![(1_000_000, RcLossDecision::Warn)]
-        );
-        // The pilot changes mode during the delay: no action follows.
-        let mut fs = RcLossFailsafe::new();
-        let got = run(&mut fs, &c, 0, 200, flying(ModeClass::Manual), lost_at_1s);
-        assert_eq!(got.len(), 1);
-        assert!(fs.delaying());
-        fs.user_takeover();
-        assert!(
-            run(
-                &mut fs,
-                &c,
-                2_000_000,
-                1000,
-                flying(ModeClass::Auto),
-                |_| false
-            )
-            .is_empty()
-        );
     }
 }

@@ -229,8 +229,6 @@ impl Autopilot {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
             return CommandOutcome::ACCEPTED;
         }
-        // The pilot's choice during an RC-loss failsafe's delay takes over.
-        self.rc_failsafe.user_takeover();
         self.change_mode(state, Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }

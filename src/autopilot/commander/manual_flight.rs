@@ -1,5 +1,5 @@
 //! The commander's side of manual control and offboard attitude: taking MANUAL_CONTROL and
-//! SET_ATTITUDE_TARGET, the RC state's texts and the RC-loss failsafe's mode changes each step,
+//! SET_ATTITUDE_TARGET, the RC state's texts each step,
 //! the stick modes' entry rule and takeoff, Position mode's reference from the sticks and the
 //! attitude targets of Altitude, Stabilized, Manual, Acro and offboard attitude. The logic is in
 //! [`crate::autopilot::manual`] and [`crate::autopilot::offboard`]; this file applies it.
@@ -10,8 +10,7 @@ use super::{Autopilot, VehicleView};
 use crate::autopilot::command::{AttitudeSetpoint, CommandOutcome};
 use crate::autopilot::events::Severity;
 use crate::autopilot::manual::{
-    AttitudeInput, AttitudeMode, ManualConfig, ModeClass, RcLossAction, RcLossDecision,
-    RcLossInput, RcTransition, Sticks, position_demand,
+    AttitudeInput, AttitudeMode, ManualConfig, RcTransition, Sticks, position_demand,
 };
 use crate::autopilot::mode::FlightMode;
 use crate::autopilot::mode_state::{Entry, ModeState, StickMode};
@@ -60,12 +59,14 @@ impl Autopilot {
         }
     }
 
-    fn rc_transition(&mut self, now_us: u64, cfg: &ManualConfig) {
-        match self.manual.update(now_us, cfg) {
+    fn rc_transition(&mut self, now_us: u64, cfg: &ManualConfig) -> Option<RcTransition> {
+        let t = self.manual.update(now_us, cfg);
+        match t {
             Some(RcTransition::Lost) => self.say(Severity::Critical, "Manual control lost"),
             Some(RcTransition::Regained) => self.say(Severity::Info, "Manual control regained"),
             None => {}
         }
+        t
     }
 
     /// A stick mode needs manual control (PX4's mode requirement).
@@ -82,60 +83,19 @@ impl Autopilot {
         })
     }
 
-    fn rc_class(&self) -> ModeClass {
-        match self.mode() {
-            FlightMode::Mission => ModeClass::Mission,
-            FlightMode::Offboard => ModeClass::Offboard,
-            FlightMode::Hold | FlightMode::Takeoff | FlightMode::Land | FlightMode::Return => {
-                ModeClass::Auto
-            }
-            _ => ModeClass::Manual,
-        }
-    }
-
-    /// Every step: the RC present / lost state and the RC-loss failsafe.
+    /// Every step: the RC present / lost state. The RC-loss failsafe itself is one condition of
+    /// [`crate::autopilot::failsafe`] (applied in `step_safety`); NAV_RCL_ACT 7 is no failsafe:
+    /// the loss switches to Hold as a plain mode change, as PX4 does.
     pub(super) fn step_manual(&mut self, view: &VehicleView, params: &ParamTable) {
         let cfg = ManualConfig::from_params(params);
-        self.rc_transition(view.time_us, &cfg);
-        let input = RcLossInput {
-            now_us: view.time_us,
-            armed: self.armed,
-            present: self.manual.present(),
-            class: self.rc_class(),
-            returning: self.mode() == FlightMode::Return,
-            landing: self.mode.state().landing(),
-        };
-        let Some(decision) = self.rc_failsafe.update(&input, &cfg) else {
-            return;
-        };
-        match decision {
-            RcLossDecision::Warn => {
-                self.say(Severity::Warning, "Failsafe warning: manual control lost")
-            }
-            RcLossDecision::HoldFirst(text) => self.change_mode(
-                ModeState::Hold,
-                Entry::Fresh,
-                Some((Severity::Critical, text)),
-            ),
-            RcLossDecision::Act(action) => self.rc_loss_act(action),
-        }
-    }
-
-    fn rc_loss_act(&mut self, action: RcLossAction) {
-        const SAID: Option<(Severity, &str)> = Some((Severity::Critical, "Failsafe activated"));
-        match action {
-            RcLossAction::Hold => self.change_mode(ModeState::Hold, Entry::Fresh, SAID),
-            RcLossAction::HoldNoFailsafe => self.change_mode(ModeState::Hold, Entry::Fresh, None),
-            RcLossAction::Return if self.airborne() => {
-                self.change_mode(ModeState::return_to_launch(), Entry::Fresh, SAID)
-            }
-            RcLossAction::Return | RcLossAction::Land => {
-                self.change_mode(ModeState::Land, Entry::Fresh, SAID)
-            }
-            RcLossAction::Disarm | RcLossAction::Terminate => {
-                self.say(Severity::Critical, "Failsafe activated");
-                self.disarm("Disarmed by the RC-loss failsafe (NAV_RCL_ACT)");
-            }
+        let lost = self.rc_transition(view.time_us, &cfg) == Some(RcTransition::Lost);
+        if lost
+            && self.armed
+            && cfg.rcl_act == 7
+            && cfg.rc_in_mode != 4
+            && self.mode() != FlightMode::Hold
+        {
+            self.change_mode(ModeState::Hold, Entry::Fresh, None);
         }
     }
 

@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 
 use super::events::{AutopilotEvent, EventQueue, Severity};
 use super::land_detector::{LandDetector, LandInput, LandStage};
-use super::manual::{AttitudeModeState, ManualControl, RcLossFailsafe};
+use super::manual::{AttitudeModeState, ManualControl};
 use super::mode::{FlightMode, LandedState};
 use super::mode_state::{ActiveMode, Entry, ModeState};
 use super::offboard::OffboardStream;
@@ -142,7 +142,6 @@ pub struct Autopilot {
     /// Manual control (MANUAL_CONTROL as RC): the sticks and the present / lost state.
     manual: ManualControl,
     /// The RC-loss failsafe.
-    rc_failsafe: RcLossFailsafe,
     /// The attitude-level stick modes' state (heading setpoint, altitude held).
     stick_state: AttitudeModeState,
     /// Offboard attitude: the heading slewed toward the setpoint's.
@@ -182,7 +181,6 @@ impl Autopilot {
             events: EventQueue::new(),
             safety: safety::Safety::default(),
             manual: ManualControl::new(),
-            rc_failsafe: RcLossFailsafe::new(),
             stick_state: AttitudeModeState::default(),
             position_z_hold_m: None,
             offboard_yaw_sp_rad: None,
@@ -384,8 +382,8 @@ impl Autopilot {
             }
         }
         self.step_nav_failsafe(view, params);
-        self.step_safety(view, params);
         self.step_manual(view, params);
+        self.step_safety(view, params);
         if self.mode() == FlightMode::Mission {
             self.step_mission(view);
         }

@@ -131,6 +131,7 @@ impl Autopilot {
             armed: self.armed,
             in_air: self.airborne(),
             mode: self.mode(),
+            rc_present: self.manual_control_present(),
             gcs_heartbeat_us: self.safety.gcs_heartbeat_us,
             battery: view.battery_warning,
             breach,
