@@ -12,6 +12,8 @@ import shutil
 import socket
 import subprocess
 import sys
+import select
+import struct
 import threading
 import time
 from pathlib import Path
@@ -24,6 +26,8 @@ from conftest import TOOLS, MavClient, Sitl, mavlink, sitl_binary, wall_s
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 PX4_LAND = (4 << 16) | (6 << 24)
 KEY = bytes(range(1, 33))
+# Linux's SO_TIMESTAMPNS (also the control message's type); Python's socket module lacks the name.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 
 
 def armed(hb) -> bool:
@@ -167,19 +171,74 @@ def test_a_full_disk_sends_statustext_critical_and_the_tlog_stays_whole(tmp_path
     assert "HEARTBEAT" in r.stdout
 
 
-def _heartbeat_gaps(client: MavClient, stop: threading.Event, gaps: list, alts: list, t_end: float):
-    last = None
-    while not stop.is_set() and time.monotonic() < t_end:
-        m = client.conn.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.2)
-        now = time.monotonic()
-        if m is None or m.get_srcComponent() != 1 or m.get_srcSystem() != 1:
+def _frames(data: bytes):
+    """(system, component, message id, payload) of each MAVLink 2 frame in a datagram of the vehicle's."""
+    i = 0
+    while i + 12 <= len(data):
+        if data[i] != 0xFD:
+            i += 1
             continue
-        if m.get_type() == "HEARTBEAT":
-            if last is not None:
-                gaps.append(now - last)
-            last = now
-        else:
-            alts.append(m.relative_alt / 1000.0)
+        n = data[i + 1]
+        end = i + 12 + n + (13 if data[i + 2] & 1 else 0)
+        yield data[i + 5], data[i + 6], int.from_bytes(data[i + 7:i + 10], "little"), data[i + 10:i + 10 + n]
+        i = end
+
+
+def _heartbeat_gaps(client: MavClient, stop: threading.Event, gaps: dict, alts: list, t_end: float):
+    """Heartbeat gaps at the client's socket: by the kernel's arrival time of each datagram
+    (SO_TIMESTAMPNS: what the vehicle delivered, whatever this Python thread's scheduling) and by
+    when this thread saw it."""
+    sock = client.conn.port
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    last_k = last_a = None
+    while not stop.is_set() and time.monotonic() < t_end:
+        if not select.select([sock], [], [], 0.2)[0]:
+            continue
+        try:
+            data, anc, _, _ = sock.recvmsg(65535, socket.CMSG_SPACE(16))
+        except BlockingIOError:
+            continue
+        now = time.monotonic()
+        kt = None
+        for level, kind, d in anc:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                sec, ns = struct.unpack("qq", d[:16])
+                kt = sec + ns * 1e-9
+        for sysid, compid, msgid, payload in _frames(data):
+            if (sysid, compid) != (1, 1):
+                continue
+            if msgid == 0:
+                if last_k is not None and kt is not None:
+                    gaps["kernel"].append(kt - last_k)
+                if last_a is not None:
+                    gaps["app"].append(now - last_a)
+                last_k, last_a = kt, now
+            elif msgid == 33:
+                p = payload.ljust(28, b"\0")
+                alts.append(struct.unpack_from("<i", p, 16)[0] / 1000.0)
+
+
+def _udp_counters() -> dict[str, int]:
+    """The kernel's UDP receive-error counters and the loopback backlog drops (all sockets)."""
+    out = {}
+    with open("/proc/net/snmp") as f:
+        lines = [l.split() for l in f if l.startswith("Udp:")]
+    for k, v in zip(lines[0][1:], lines[1][1:]):
+        if k in ("InErrors", "RcvbufErrors", "SndbufErrors"):
+            out[k] = int(v)
+    with open("/proc/net/softnet_stat") as f:
+        out["backlog_drops"] = sum(int(l.split()[1], 16) for l in f)
+    return out
+
+
+def _socket_drops(port: int) -> int:
+    """Datagrams the kernel dropped for the UDP socket bound to 127.0.0.1:port (its buffer full)."""
+    with open("/proc/net/udp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if int(cols[1].split(":")[1], 16) == port:
+                return int(cols[-1])
+    return -1
 
 
 def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(tmp_path):
@@ -203,9 +262,10 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         attack_s = float(os.environ.get("CHADC_HOSTILE_S", "12"))
         rate = float(os.environ.get("CHADC_HOSTILE_RATE", "4000"))
         stop = threading.Event()
-        gaps: list[float] = []
+        gaps: dict[str, list[float]] = {"kernel": [], "app": []}
         alts: list[float] = []
-        api_gaps: list[float] = []
+        api_gaps: dict[str, list[float]] = {"kernel": [], "app": []}
+        udp0 = _udp_counters()
         api_alts: list[float] = []
         t_end = time.monotonic() + attack_s + 3
         watchers = [threading.Thread(target=_heartbeat_gaps, args=(gcs, stop, gaps, alts, t_end)),
@@ -235,16 +295,25 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         stop.set()
         for t in (*watchers, ka):
             t.join(timeout=10)
+        udp1 = _udp_counters()
+        drops = {"vehicle GCS": _socket_drops(sitl.gcs_local_port), "vehicle API": _socket_drops(sitl.api_local_port),
+                 "GCS client": _socket_drops(sitl.gcs_port), "API client": _socket_drops(sitl.api_port)}
+        print("datagrams dropped by the kernel on full socket buffers:", drops)
         print(h_out, j_out)
-        assert gaps and api_gaps, "no heartbeats during the attack"
-        assert max(gaps) < 1.5, f"GCS heartbeat gap {max(gaps):.2f} s"
-        assert max(api_gaps) < 1.5, f"API heartbeat gap {max(api_gaps):.2f} s"
+        print("loopback UDP counters during the attack:", {k: udp1[k] - udp0[k] for k in udp0})
+        print(f"heartbeat gap max at arrival: GCS {max(gaps['kernel'], default=0):.3f} s, "
+              f"API {max(api_gaps['kernel'], default=0):.3f} s; as the Python threads saw them: "
+              f"GCS {max(gaps['app'], default=0):.3f} s, API {max(api_gaps['app'], default=0):.3f} s")
+        assert drops["GCS client"] == 0 and drops["API client"] == 0, drops
+        assert gaps["kernel"] and api_gaps["kernel"], "no heartbeats during the attack"
+        assert max(gaps["kernel"]) < 1.5, f"GCS heartbeat gap {max(gaps['kernel']):.2f} s"
+        assert max(api_gaps["kernel"]) < 1.5, f"API heartbeat gap {max(api_gaps['kernel']):.2f} s"
         assert alts and max(abs(a - 5.0) for a in alts) < 0.5, (min(alts), max(alts))
         assert armed(gcs.wait_heartbeat(5))
         with open(f"/proc/{sitl.proc.pid}/status") as f:
             hwm_kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
         assert hwm_kb < 20 * 1024, f"peak RSS {hwm_kb} kB"
-        print(f"GCS heartbeat gap max {max(gaps):.3f} s, API {max(api_gaps):.3f} s; "
+        print(f"GCS heartbeat gap max {max(gaps['kernel']):.3f} s, API {max(api_gaps['kernel']):.3f} s; "
               f"altitude {min(alts):.3f}..{max(alts):.3f} m; peak RSS {hwm_kb} kB")
     finally:
         gcs.close()
@@ -252,6 +321,7 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         code = sitl.stop()
     assert code == 0
     log = sitl.log_path.read_text(errors="replace")
+    print("\n".join(l for l in log.splitlines() if "link:" in l or "stats:" in l or "rx " in l)[-4000:])
     assert "panicked" not in log
     assert "schedule restarted" not in log, log[-3000:]
     # The exit statistics count the refusals by reason.
