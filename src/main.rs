@@ -207,8 +207,12 @@ fn cmd_sim(a: SimArgs) -> Result<()> {
 }
 
 fn cmd_paper(a: PaperArgs) -> Result<()> {
-    if a.seeds == 0 {
-        anyhow::bail!("--seeds must be at least 1");
+    if !(1..=chadc_sitl::paper::MAX_SEEDS).contains(&a.seeds) {
+        anyhow::bail!(
+            "--seeds must be in 1..={} (6 runs of 100 s per seed), got {}",
+            chadc_sitl::paper::MAX_SEEDS,
+            a.seeds
+        );
     }
     let total = 3 + 3 * a.seeds * 2 + 2;
     let pb = progress_bar(

@@ -36,6 +36,9 @@ pub const SCENARIO2: (&str, &str) = (
     include_str!("../mission/paper/scenario2.toml"),
 );
 
+/// The most turbulence seeds `paper` flies (each adds 6 runs of 100 s and a row per run to the
+/// report; the figures use the first [`SPREAD_SEEDS_MAX`]).
+pub const MAX_SEEDS: u64 = 10_000;
 /// Turbulence figures show the spread over at most this many seeds (the metrics use them all),
 /// which bounds the memory their envelopes take.
 pub const SPREAD_SEEDS_MAX: u64 = 20;

@@ -108,8 +108,45 @@ pub enum Decimation {
     Minmax,
 }
 
+/// Where a [`CsvWriter`] writes: a file (or a test's buffer) that can be cut back to a length,
+/// so a failed write never leaves a torn row behind.
+pub trait RowSink: Write {
+    /// Cut the sink back to `len` bytes and continue writing there.
+    fn cut_to(&mut self, len: u64) -> std::io::Result<()>;
+}
+
+impl RowSink for std::fs::File {
+    fn cut_to(&mut self, len: u64) -> std::io::Result<()> {
+        use std::io::Seek as _;
+        self.set_len(len)?;
+        self.seek(std::io::SeekFrom::Start(len)).map(|_| ())
+    }
+}
+
+impl RowSink for std::io::Sink {
+    fn cut_to(&mut self, _: u64) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl RowSink for Vec<u8> {
+    fn cut_to(&mut self, len: u64) -> std::io::Result<()> {
+        self.truncate(usize::try_from(len).unwrap_or(usize::MAX));
+        Ok(())
+    }
+}
+
+/// Bytes of whole rows a [`CsvWriter`] holds before it writes them (about 1 000 rows).
+pub const CSV_BUFFER_BYTES: usize = 1 << 20;
+
 /// Writes the CSV as the run goes: one row every `every` steps.
-pub struct CsvWriter<W: Write> {
+///
+/// Rows are written whole or not at all: the writer buffers whole rows ([`CSV_BUFFER_BYTES`]) and
+/// remembers the file's length after its last complete write; when a write fails (a full disk,
+/// an I/O error) it cuts the file back to that length, so the file stays readable to its last
+/// whole row, and the error names the file, the rows it holds and the rows lost. Every later call
+/// fails the same way without writing.
+pub struct CsvWriter<W: RowSink> {
     w: W,
     /// Named in I/O error messages.
     label: String,
@@ -123,12 +160,26 @@ pub struct CsvWriter<W: Write> {
     min: [f64; N_VALUES],
     max: [f64; N_VALUES],
     line: String,
+    /// Whole rows (the header first) not written yet.
+    buf: Vec<u8>,
+    /// Rows in `buf` (the header not counted).
+    buf_rows: u64,
+    /// The time of the last row in `buf`.
+    buf_last_t_us: Option<u64>,
+    /// Bytes of whole rows in the file.
+    file_len: u64,
+    /// Rows in the file (the header not counted).
+    rows_written: u64,
+    /// The time of the last row in the file, as written.
+    last_t: Option<String>,
+    /// Why writing stopped (repeated by every later call).
+    failure: Option<(std::io::ErrorKind, String)>,
 }
 
-impl<W: Write> CsvWriter<W> {
+impl<W: RowSink> CsvWriter<W> {
     /// A writer of one row per `every` steps (at least 1) into `w`; the header is written now.
     /// `label` (the file name) is put in front of I/O error messages.
-    pub fn new(mut w: W, label: &str, every: u64, mode: Decimation) -> std::io::Result<Self> {
+    pub fn new(w: W, label: &str, every: u64, mode: Decimation) -> std::io::Result<Self> {
         let names = value_names();
         let header = match mode {
             Decimation::Sample | Decimation::Mean => names.join(","),
@@ -138,11 +189,11 @@ impl<W: Write> CsvWriter<W> {
                 .collect::<Vec<_>>()
                 .join(","),
         };
-        let label = label.to_string();
-        writeln!(w, "t,{header}").map_err(|e| with_label(&label, e))?;
-        Ok(CsvWriter {
+        let mut buf = Vec::with_capacity(CSV_BUFFER_BYTES + 4096);
+        buf.extend_from_slice(format!("t,{header}\n").as_bytes());
+        let mut csv = CsvWriter {
             w,
-            label,
+            label: label.to_string(),
             every: every.max(1),
             mode,
             k: 0,
@@ -153,10 +204,121 @@ impl<W: Write> CsvWriter<W> {
             min: [f64::INFINITY; N_VALUES],
             max: [f64::NEG_INFINITY; N_VALUES],
             line: String::with_capacity(2048),
-        })
+            buf,
+            buf_rows: 0,
+            buf_last_t_us: None,
+            file_len: 0,
+            rows_written: 0,
+            last_t: None,
+            failure: None,
+        };
+        // The header goes out at once: a directory that cannot be written fails before the run.
+        csv.write_buffer()?;
+        Ok(csv)
+    }
+
+    /// Rows written to the file so far (the header not counted).
+    pub fn rows_written(&self) -> u64 {
+        self.rows_written
+    }
+
+    fn failed(&self) -> Option<std::io::Error> {
+        self.failure
+            .as_ref()
+            .map(|(kind, m)| std::io::Error::new(*kind, m.clone()))
+    }
+
+    /// Write the buffered rows; on failure cut the file back to its last whole row.
+    fn write_buffer(&mut self) -> std::io::Result<()> {
+        if let Some(e) = self.failed() {
+            return Err(e);
+        }
+        let mut off = 0;
+        let mut result = Ok(());
+        while off < self.buf.len() {
+            match self.w.write(&self.buf[off..]) {
+                Ok(0) => {
+                    result = Err(std::io::Error::new(
+                        std::io::ErrorKind::WriteZero,
+                        "the file took no more bytes",
+                    ));
+                    break;
+                }
+                Ok(n) => off += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+        }
+        if let Err(e) = result {
+            // Keep the whole rows that made it; cut the torn one.
+            let keep = self.buf[..off]
+                .iter()
+                .rposition(|&b| b == b'\n')
+                .map_or(0, |i| i + 1);
+            let mut lines = self.buf[..keep].iter().filter(|&&b| b == b'\n').count() as u64;
+            if self.file_len == 0 && lines > 0 {
+                lines -= 1; // the header
+            }
+            let cut = if off > keep {
+                match self.w.cut_to(self.file_len + keep as u64) {
+                    Ok(()) => String::new(),
+                    Err(c) => format!(" (and cutting its torn last row failed: {c})"),
+                }
+            } else {
+                String::new()
+            };
+            if lines > 0 {
+                let start = self.buf[..keep - 1]
+                    .iter()
+                    .rposition(|&b| b == b'\n')
+                    .map_or(0, |i| i + 1);
+                let row = &self.buf[start..keep];
+                let t = row.split(|&b| b == b',').next().unwrap_or(b"");
+                self.last_t = Some(String::from_utf8_lossy(t).into_owned());
+            }
+            let header_written = self.file_len > 0 || keep > 0;
+            self.file_len += keep as u64;
+            self.rows_written += lines;
+            let lost = self.buf_rows - lines;
+            let upto = self
+                .last_t
+                .as_ref()
+                .map_or(String::new(), |t| format!(", to t = {t} s"));
+            let holds = if header_written {
+                format!("the header and {} whole rows{upto}", self.rows_written)
+            } else {
+                "nothing (not even the header)".to_string()
+            };
+            let msg = format!(
+                "{}: writing failed: {e}; the file holds {holds}{cut}; {lost} rows were lost and no more are written",
+                self.label
+            );
+            self.failure = Some((e.kind(), msg));
+            self.buf.clear();
+            self.buf_rows = 0;
+            return Err(self
+                .failed()
+                .unwrap_or_else(|| std::io::Error::other("csv")));
+        }
+        self.file_len += self.buf.len() as u64;
+        self.rows_written += self.buf_rows;
+        if let Some(t) = self.buf_last_t_us {
+            let mut s = String::new();
+            push_time_us(&mut s, t);
+            self.last_t = Some(s);
+        }
+        self.buf.clear();
+        self.buf_rows = 0;
+        Ok(())
     }
 
     fn write_row(&mut self) -> std::io::Result<()> {
+        if let Some(e) = self.failed() {
+            return Err(e);
+        }
         self.line.clear();
         push_time_us(&mut self.line, self.t_us);
         match self.mode {
@@ -183,23 +345,23 @@ impl<W: Write> CsvWriter<W> {
             }
         }
         self.line.push('\n');
-        self.w
-            .write_all(self.line.as_bytes())
-            .map_err(|e| with_label(&self.label, e))
+        self.buf.extend_from_slice(self.line.as_bytes());
+        self.buf_rows += 1;
+        self.buf_last_t_us = Some(self.t_us);
+        if self.buf.len() >= CSV_BUFFER_BYTES {
+            self.write_buffer()?;
+        }
+        Ok(())
     }
 
-    /// The inner writer, flushed.
+    /// The inner writer, everything written.
     pub fn into_inner(mut self) -> std::io::Result<W> {
         self.finish()?;
         Ok(self.w)
     }
 }
 
-fn with_label(label: &str, e: std::io::Error) -> std::io::Error {
-    std::io::Error::new(e.kind(), format!("{label}: {e}"))
-}
-
-impl<W: Write> StepSink for CsvWriter<W> {
+impl<W: RowSink> StepSink for CsvWriter<W> {
     fn step(&mut self, snap: &Snapshot) -> std::io::Result<()> {
         let k = self.k;
         self.k += 1;
@@ -241,7 +403,11 @@ impl<W: Write> StepSink for CsvWriter<W> {
             self.write_row()?;
             self.n = 0;
         }
-        self.w.flush().map_err(|e| with_label(&self.label, e))
+        self.write_buffer()?;
+        let label = &self.label;
+        self.w
+            .flush()
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{label}: {e}")))
     }
 }
 
@@ -270,7 +436,7 @@ impl Recording {
     }
 
     /// Write the CSV: a header row, then one row per snapshot, SI units and radians, paper frame.
-    pub fn write_csv<W: Write>(&self, w: W) -> std::io::Result<()> {
+    pub fn write_csv<W: RowSink>(&self, w: W) -> std::io::Result<()> {
         let mut csv = CsvWriter::new(w, "timeseries.csv", 1, Decimation::Sample)?;
         for s in &self.rows {
             csv.step(s)?;
@@ -382,5 +548,107 @@ mod tests {
             (rows[1][lo].as_str(), rows[1][lo + 1].as_str()),
             ("-0.4", "0.4")
         );
+    }
+
+    /// A disk that takes `room` bytes, then writes part of the next chunk and fails (ENOSPC).
+    struct SmallDisk {
+        data: Vec<u8>,
+        room: usize,
+    }
+
+    impl Write for SmallDisk {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            let left = self.room.saturating_sub(self.data.len());
+            if left == 0 {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            let n = b.len().min(left);
+            self.data.extend_from_slice(&b[..n]);
+            Ok(n)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl RowSink for SmallDisk {
+        fn cut_to(&mut self, len: u64) -> std::io::Result<()> {
+            self.data.truncate(len as usize);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_full_disk_leaves_whole_rows_and_the_error_names_the_file_and_the_rows_lost() {
+        // Room for about two and a half buffers of rows.
+        let room = CSV_BUFFER_BYTES * 5 / 2;
+        let mut w = CsvWriter::new(
+            SmallDisk {
+                data: Vec::new(),
+                room,
+            },
+            "out/timeseries.csv",
+            1,
+            Decimation::Sample,
+        )
+        .unwrap();
+        let mut err = None;
+        let mut steps = 0u64;
+        for s in &snaps(200_000) {
+            steps += 1;
+            if let Err(e) = w.step(s) {
+                err = Some(e);
+                break;
+            }
+        }
+        let e = err.expect("the disk filled");
+        let msg = e.to_string();
+        assert_eq!(e.kind(), std::io::ErrorKind::StorageFull, "{msg}");
+        let kept = w.rows_written();
+        assert!(kept > 0 && kept < steps, "{kept} of {steps}");
+        assert!(
+            msg.starts_with("out/timeseries.csv: writing failed"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains(&format!("the header and {kept} whole rows")),
+            "{msg}"
+        );
+        let lost = steps - kept;
+        assert!(msg.contains(&format!("{lost} rows were lost")), "{msg}");
+        // Later calls fail the same way and write nothing.
+        assert!(w.step(&snaps(1)[0]).is_err());
+        assert!(w.finish().is_err());
+        let text = String::from_utf8(w.w.data.clone()).unwrap();
+        assert!(text.len() <= room && text.ends_with('\n'));
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len() as u64, 1 + kept, "header + whole rows only");
+        assert!(
+            lines.iter().all(|l| l.split(',').count() == 1 + N_VALUES),
+            "every line is a whole row"
+        );
+        assert!(
+            msg.contains(&format!(
+                "to t = {} s",
+                lines[lines.len() - 1].split(',').next().unwrap()
+            )),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn a_disk_full_before_the_header_fails_at_once() {
+        let e = CsvWriter::new(
+            SmallDisk {
+                data: Vec::new(),
+                room: 0,
+            },
+            "t.csv",
+            1,
+            Decimation::Sample,
+        )
+        .err()
+        .expect("refused");
+        assert!(e.to_string().contains("holds nothing"), "{e}");
     }
 }

@@ -3,7 +3,6 @@
 //! the figures; and the text the command prints.
 
 use std::fmt::Write as _;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use super::figures::{self, FigureSink};
@@ -101,13 +100,9 @@ pub fn run(req: &SimRequest<'_>, progress: impl FnMut(f64)) -> Result<SimOutcome
     let csv_path = out.join("timeseries.csv");
     let file = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
     let every = batch::record_every(req.rate_hz, prepared.run.dt_s);
-    let csv = CsvWriter::new(
-        BufWriter::with_capacity(1 << 20, file),
-        &csv_path.display().to_string(),
-        every,
-        req.decimation,
-    )
-    .map_err(io(&csv_path))?;
+    // CsvWriter buffers whole rows itself (and cuts a failed write back to the last one).
+    let csv = CsvWriter::new(file, &csv_path.display().to_string(), every, req.decimation)
+        .map_err(io(&csv_path))?;
     let dt_us = (prepared.run.dt_s * 1e6).round() as u64;
     let mut sinks = (csv, req.plots.then(|| FigureSink::new(dt_us)));
     let (result, mission) = if prepared.mission.is_some() {

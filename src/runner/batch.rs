@@ -286,6 +286,47 @@ pub fn record_every(record_rate_hz: f64, dt_s: f64) -> u64 {
     }
 }
 
+/// The most steps a headless run takes: `run.duration_s`'s upper end (1e7 s) at the default 1 ms
+/// step. Finer steps over the full duration would run for months; they are refused.
+pub const MAX_STEPS: u64 = 10_000_000_000;
+/// The most rows a [`Recording`] in memory may hold (a [`crate::sim::Snapshot`] is about 600
+/// bytes: about 120 MB). Longer recordings are refused; a [`StepSink`] streams any length.
+pub const MAX_RECORDED_ROWS: u64 = 200_000;
+
+/// Steps a run of `s` takes.
+pub fn steps_of(s: &Scenario) -> u64 {
+    (s.run.duration_s / s.run.dt_s).round() as u64
+}
+
+/// Refuse a run whose time or memory would not be bounded: more than [`MAX_STEPS`] steps, no
+/// step at all, or an in-memory recording of more than [`MAX_RECORDED_ROWS`] rows. The message
+/// names the fields (the scenario's, or `record_rate_hz`). Memory otherwise does not depend on
+/// the duration: every step streams through the sinks.
+pub fn check_bounds(s: &Scenario, opts: &BatchOptions) -> Result<(), String> {
+    let steps = steps_of(s);
+    if steps == 0 {
+        return Err(format!(
+            "run.duration_s ({} s) is shorter than one step of run.dt_s ({} s)",
+            s.run.duration_s, s.run.dt_s
+        ));
+    }
+    if steps > MAX_STEPS {
+        return Err(format!(
+            "run.duration_s / run.dt_s is {steps} steps ({} s at {} s), more than the {MAX_STEPS} a run may take: a shorter run.duration_s or a longer run.dt_s",
+            s.run.duration_s, s.run.dt_s
+        ));
+    }
+    let every = record_every(opts.record_rate_hz, s.run.dt_s);
+    let rows = steps.checked_div(every).map_or(0, |n| n + 1);
+    if rows > MAX_RECORDED_ROWS {
+        return Err(format!(
+            "record_rate_hz {} Hz over run.duration_s {} s would keep {rows} rows in memory, more than {MAX_RECORDED_ROWS}: lower record_rate_hz (0 keeps none) and stream the steps to a StepSink (a CSV) instead",
+            opts.record_rate_hz, s.run.duration_s
+        ));
+    }
+    Ok(())
+}
+
 /// Apply the options to a scenario.
 pub fn prepare(scenario: &Scenario, opts: &BatchOptions) -> Scenario {
     let mut s = scenario.clone();
@@ -322,15 +363,21 @@ pub fn run_with(
     mut progress: impl FnMut(f64),
 ) -> Result<BatchResult, RunError> {
     let s = prepare(scenario, opts);
+    check_bounds(&s, opts).map_err(|message| ConfigError::Invalid {
+        path: s.source.clone().unwrap_or_default(),
+        message,
+    })?;
     let mut sim = Sim::new(&s)?;
     let reference = *sim.snapshot();
     let reference = reference.reference;
-    let steps = (s.run.duration_s / s.run.dt_s).round() as u64;
+    let steps = steps_of(&s);
     let record_every = record_every(opts.record_rate_hz, s.run.dt_s);
     let mut recording = Recording::with_capacity(
         steps
             .checked_div(record_every)
-            .map_or(0, |n| n as usize + 1),
+            .map_or(0, |n| n as usize + 1)
+            // Bounded by check_bounds; grown as rows come (a run may stop early).
+            .min(4096),
     );
     let mut metrics = MetricsAcc::new(s.run.steady_state_from_s);
     let progress_every = (steps / 100).max(1);

@@ -114,6 +114,7 @@ pub fn run_with(
     mut progress: impl FnMut(f64),
 ) -> Result<(BatchResult, MissionReport), RunError> {
     let s = prepare(scenario, opts);
+    super::batch::check_bounds(&s, opts).map_err(|m| err(&s, m))?;
     let path = s
         .mission_path()
         .ok_or_else(|| err(&s, "the scenario has no [mission]".into()))?;
@@ -148,12 +149,14 @@ pub fn run_with(
         }
     }
     let dt = s.run.dt_s;
-    let steps = (s.run.duration_s / dt).round() as u64;
+    let steps = super::batch::steps_of(&s);
     let record_every = record_every(opts.record_rate_hz, dt);
     let mut recording = Recording::with_capacity(
         steps
             .checked_div(record_every)
-            .map_or(0, |n| n as usize + 1),
+            .map_or(0, |n| n as usize + 1)
+            // Bounded by check_bounds; grown as rows come (a run may stop early).
+            .min(4096),
     );
     let mut report = MissionReport {
         file: path.display().to_string(),

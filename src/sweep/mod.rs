@@ -348,12 +348,22 @@ pub fn run(
         opts.jobs,
         |i| fly(pending[i], opts).map(|r| row(spec, pending[i], &r)),
         |_, cells| {
-            writeln!(journal, "{}", csv_line(&cells))
+            // One write per row: a failed one leaves at most a cut last line, which resuming
+            // drops (and cuts from the file).
+            let line = format!("{}\n", csv_line(&cells));
+            journal
+                .write_all(line.as_bytes())
                 .and_then(|()| journal.flush())
                 .map_err(|e| {
                     RunError::Sink(std::io::Error::new(
                         e.kind(),
-                        format!("{}: {e}", journal_path.display()),
+                        format!(
+                            "{}: writing failed: {e}; it holds {} rows of this invocation (and {} from before), whole; this run's row and the {} runs not flown yet are lost: run the sweep again with the same --out once there is room",
+                            journal_path.display(),
+                            finished,
+                            done.len(),
+                            pending.len() - finished - 1
+                        ),
                     ))
                 })?;
             finished += 1;

@@ -83,8 +83,11 @@ pub struct PlannedRun {
     pub sha256: String,
 }
 
-/// The largest sweep accepted (a typo in a range would otherwise plan billions of runs).
-pub const MAX_RUNS: usize = 10_000_000;
+/// The largest sweep accepted (a typo in a range would otherwise plan billions of runs). Every
+/// run is resolved and held in memory before any flies, and every row is read back for the
+/// outputs: about 1.4 kB a run planned (tests/bounds.rs measures it), so a sweep at this bound
+/// plans in about 130 MB.
+pub const MAX_RUNS: usize = 100_000;
 
 fn line_at(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
@@ -443,11 +446,27 @@ impl Spec {
 
     /// Runs in the sweep.
     pub fn len(&self) -> usize {
-        self.scenarios.len()
-            * self.cases.len().max(1)
-            * self.controllers.len().max(1)
-            * self.grid.iter().map(|a| a.values.len()).product::<usize>()
-            * self.seeds.as_ref().map_or(1, Vec::len)
+        self.axis_sizes()
+            .iter()
+            .fold(1usize, |n, (_, k)| n.saturating_mul(*k))
+    }
+
+    /// Each axis of the product and its length (for the message refusing a sweep too large).
+    fn axis_sizes(&self) -> Vec<(String, usize)> {
+        let mut out = vec![("scenarios".to_string(), self.scenarios.len())];
+        if !self.cases.is_empty() {
+            out.push(("case".into(), self.cases.len()));
+        }
+        if !self.controllers.is_empty() {
+            out.push(("controllers".into(), self.controllers.len()));
+        }
+        for a in &self.grid {
+            out.push((format!("grid.\"{}\"", a.key), a.values.len()));
+        }
+        if let Some(s) = &self.seeds {
+            out.push(("seeds".into(), s.len()));
+        }
+        out
     }
 
     /// Whether the sweep has no runs (never, for a parsed spec).
@@ -524,15 +543,38 @@ impl Spec {
     pub fn plan(&self) -> Result<Vec<PlannedRun>, SpecError> {
         let n = self.len();
         if n > MAX_RUNS {
+            let axes: Vec<String> = self
+                .axis_sizes()
+                .iter()
+                .map(|(name, k)| format!("{name} ({k})"))
+                .collect();
+            let n = if n == usize::MAX {
+                "more than 2^64".to_string()
+            } else {
+                n.to_string()
+            };
             return Err(SpecError::Invalid {
                 path: self.path.clone(),
-                message: format!("{n} runs is more than the {MAX_RUNS} a sweep may have"),
+                message: format!(
+                    "{n} runs ({}) is more than the {MAX_RUNS} a sweep may have: fewer seeds or grid values, or split it into several sweeps",
+                    axes.join(" x ")
+                ),
             });
         }
         (0..n)
             .map(|index| {
                 let (s, case, sets) = self.run_sets(index);
                 let scenario = self.scenarios[s].with_overrides(&sets)?;
+                let opts = crate::runner::batch::BatchOptions {
+                    record_rate_hz: 0.0,
+                    ..Default::default()
+                };
+                crate::runner::batch::check_bounds(&scenario, &opts).map_err(|m| {
+                    SpecError::Invalid {
+                        path: self.path.clone(),
+                        message: format!("run {index}: {m}"),
+                    }
+                })?;
                 let sha256 = scenario.resolved()?.sha256;
                 Ok(PlannedRun {
                     index,

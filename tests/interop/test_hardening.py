@@ -283,9 +283,11 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         ka = threading.Thread(target=keepalive)
         ka.start()
         ports = ["--port", str(sitl.gcs_local_port), "--port", str(sitl.api_local_port)]
+        # CHADC_HOSTILE_RATE=0: the start-byte junk alone.
         hostile = subprocess.Popen([sys.executable, str(TOOLS / "hostile.py"), *ports,
-                                    "--count", str(int(rate * attack_s)), "--rate", str(rate),
-                                    "--duration", str(attack_s)], stdout=subprocess.PIPE, text=True)
+                                    "--count", str(max(1, int(rate * attack_s))), "--rate", str(max(rate, 1)),
+                                    "--duration", str(attack_s if rate > 0 else 0)],
+                                   stdout=subprocess.PIPE, text=True)
         junk = subprocess.Popen([sys.executable, str(TOOLS / "hostile.py"), *ports, "--kinds", "startbytes",
                                  "--rate", "40", "--count", str(int(40 * attack_s)), "--duration", str(attack_s)],
                                 stdout=subprocess.PIPE, text=True)
