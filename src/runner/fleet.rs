@@ -660,7 +660,30 @@ const SHARED_TOKEN: usize = usize::MAX >> 1;
 fn bind(what: &str, addr: SocketAddr) -> Result<UdpSocket> {
     let s = UdpSocket::bind(addr).with_context(|| format!("binding the {what} link to {addr}"))?;
     s.set_nonblocking(true)?;
+    widen_receive_buffer(&s);
     Ok(s)
+}
+
+/// The receive buffer asked for each link's socket (the kernel doubles it, up to
+/// `net.core.rmem_max`). Its default (about 208 kB) holds three 65 kB datagrams: under a flood
+/// of them a client's frames were dropped by the kernel (14 on one link in a 67 s hostile run)
+/// while the receive budget left the rest for the next tick. Kernel memory, not the process's.
+const RECEIVE_BUFFER_BYTES: libc::c_int = 2 << 20;
+
+/// Best effort: a kernel that refuses keeps its default.
+fn widen_receive_buffer(s: &UdpSocket) {
+    use std::os::fd::AsRawFd;
+    let v = RECEIVE_BUFFER_BYTES;
+    // SAFETY: a valid socket descriptor and a c_int option value of the size given.
+    let _ = unsafe {
+        libc::setsockopt(
+            s.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&v as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
 }
 
 /// Bind every member's sockets, announce each vehicle (first tick: every stream once), then

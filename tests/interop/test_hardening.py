@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from conftest import TOOLS, MavClient, Sitl, mavlink, sitl_binary, wall_s
+from conftest import TOOLS, Loop, MavClient, Sitl, first_match, free_tcp_port, mavlink, sitl_binary, wall_s
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 PX4_LAND = (4 << 16) | (6 << 24)
@@ -245,6 +245,7 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
     sitl = Sitl(tmp_path, "hostile", speed=1, extra_args=["--stats"]).start()
     gcs = MavClient(sitl.gcs_port)
     api = MavClient(sitl.api_port, source_system=245, source_component=190)
+    msrv = None
     for c in (gcs, api):
         # A Python client on a loaded machine: room for the streams while its thread waits.
         c.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -258,7 +259,18 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         nan = math.nan
         assert gcs.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, (nan,) * 7).result == ACCEPTED
         gcs.recv("GLOBAL_POSITION_INT", 30, lambda m: abs(m.relative_alt / 1000.0 - 5.0) < 0.05, "hovering at 5 m")
-        time.sleep(2.0)
+        # A MAVSDK client too (mavsdk_server, as MAVSDK apps run it), connecting out to the API
+        # link's local port: a peer of its own beside the pymavlink API client.
+        import mavsdk_grpc
+
+        server = os.path.join(os.path.dirname(mavsdk_grpc.__file__), "bin", "mavsdk_server")
+        grpc_port = free_tcp_port()
+        msrv_log_path = tmp_path / "mavsdk_server.log"
+        msrv_log = open(msrv_log_path, "wb")
+        msrv = subprocess.Popen([server, "-p", str(grpc_port), f"udpout://127.0.0.1:{sitl.api_local_port}"],
+                                stdout=msrv_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+        time.sleep(3.0)
         attack_s = float(os.environ.get("CHADC_HOSTILE_S", "12"))
         rate = float(os.environ.get("CHADC_HOSTILE_RATE", "4000"))
         stop = threading.Event()
@@ -311,6 +323,28 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         assert max(gaps["kernel"]) < 1.5, f"GCS heartbeat gap {max(gaps['kernel']):.2f} s"
         assert max(api_gaps["kernel"]) < 1.5, f"API heartbeat gap {max(api_gaps['kernel']):.2f} s"
         assert alts and max(abs(a - 5.0) for a in alts) < 0.5, (min(alts), max(alts))
+        # MAVSDK kept the vehicle through the attack (it logs a heartbeat timeout after 3 s
+        # without one) and still reads its telemetry.
+        from mavsdk_grpc import System
+
+        async def mavsdk_check():
+            system = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+            await system.connect()
+            await first_match(system.core.connection_state(), lambda c: c.is_connected, "is_connected")
+            return await first_match(system.telemetry.position(), lambda p: True, "a position")
+
+        loop = Loop()
+        try:
+            pos = loop.run(mavsdk_check(), 20, "MAVSDK after the attack")
+        finally:
+            loop.close()
+            msrv.terminate()
+            msrv.wait(timeout=10)
+            msrv_log.close()
+        msrv_text = msrv_log_path.read_text(errors="replace")
+        print("mavsdk_server:", "\n".join(msrv_text.splitlines()[-8:]))
+        assert abs(pos.relative_altitude_m - 5.0) < 0.5, pos
+        assert not re.search(r"timed out|timeout|disconnected", msrv_text, re.I), msrv_text[-2000:]
         assert armed(gcs.wait_heartbeat(5))
         with open(f"/proc/{sitl.proc.pid}/status") as f:
             hwm_kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
@@ -318,6 +352,9 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         print(f"GCS heartbeat gap max {max(gaps['kernel']):.3f} s, API {max(api_gaps['kernel']):.3f} s; "
               f"altitude {min(alts):.3f}..{max(alts):.3f} m; peak RSS {hwm_kb} kB")
     finally:
+        if msrv is not None and msrv.poll() is None:
+            msrv.terminate()
+            msrv.wait(timeout=10)
         gcs.close()
         api.close()
         code = sitl.stop()
