@@ -12,6 +12,8 @@ import shutil
 import socket
 import subprocess
 import sys
+import select
+import struct
 import threading
 import time
 from pathlib import Path
@@ -19,11 +21,13 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from conftest import TOOLS, MavClient, Sitl, mavlink, sitl_binary, wall_s
+from conftest import TOOLS, Loop, MavClient, Sitl, first_match, free_tcp_port, mavlink, sitl_binary, wall_s
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 PX4_LAND = (4 << 16) | (6 << 24)
 KEY = bytes(range(1, 33))
+# Linux's SO_TIMESTAMPNS (also the control message's type); Python's socket module lacks the name.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 
 
 def armed(hb) -> bool:
@@ -167,25 +171,81 @@ def test_a_full_disk_sends_statustext_critical_and_the_tlog_stays_whole(tmp_path
     assert "HEARTBEAT" in r.stdout
 
 
-def _heartbeat_gaps(client: MavClient, stop: threading.Event, gaps: list, alts: list, t_end: float):
-    last = None
-    while not stop.is_set() and time.monotonic() < t_end:
-        m = client.conn.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.2)
-        now = time.monotonic()
-        if m is None or m.get_srcComponent() != 1 or m.get_srcSystem() != 1:
+def _frames(data: bytes):
+    """(system, component, message id, payload) of each MAVLink 2 frame in a datagram of the vehicle's."""
+    i = 0
+    while i + 12 <= len(data):
+        if data[i] != 0xFD:
+            i += 1
             continue
-        if m.get_type() == "HEARTBEAT":
-            if last is not None:
-                gaps.append(now - last)
-            last = now
-        else:
-            alts.append(m.relative_alt / 1000.0)
+        n = data[i + 1]
+        end = i + 12 + n + (13 if data[i + 2] & 1 else 0)
+        yield data[i + 5], data[i + 6], int.from_bytes(data[i + 7:i + 10], "little"), data[i + 10:i + 10 + n]
+        i = end
+
+
+def _heartbeat_gaps(client: MavClient, stop: threading.Event, gaps: dict, alts: list, t_end: float):
+    """Heartbeat gaps at the client's socket: by the kernel's arrival time of each datagram
+    (SO_TIMESTAMPNS: what the vehicle delivered, whatever this Python thread's scheduling) and by
+    when this thread saw it."""
+    sock = client.conn.port
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    last_k = last_a = None
+    while not stop.is_set() and time.monotonic() < t_end:
+        if not select.select([sock], [], [], 0.2)[0]:
+            continue
+        try:
+            data, anc, _, _ = sock.recvmsg(65535, socket.CMSG_SPACE(16))
+        except BlockingIOError:
+            continue
+        now = time.monotonic()
+        kt = None
+        for level, kind, d in anc:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                sec, ns = struct.unpack("qq", d[:16])
+                kt = sec + ns * 1e-9
+        for sysid, compid, msgid, payload in _frames(data):
+            if (sysid, compid) != (1, 1):
+                continue
+            if msgid == 0:
+                if last_k is not None and kt is not None:
+                    gaps["kernel"].append(kt - last_k)
+                if last_a is not None:
+                    gaps["app"].append(now - last_a)
+                last_k, last_a = kt, now
+            elif msgid == 33:
+                p = payload.ljust(28, b"\0")
+                alts.append(struct.unpack_from("<i", p, 16)[0] / 1000.0)
+
+
+def _udp_counters() -> dict[str, int]:
+    """The kernel's UDP receive-error counters and the loopback backlog drops (all sockets)."""
+    out = {}
+    with open("/proc/net/snmp") as f:
+        lines = [l.split() for l in f if l.startswith("Udp:")]
+    for k, v in zip(lines[0][1:], lines[1][1:]):
+        if k in ("InErrors", "RcvbufErrors", "SndbufErrors"):
+            out[k] = int(v)
+    with open("/proc/net/softnet_stat") as f:
+        out["backlog_drops"] = sum(int(l.split()[1], 16) for l in f)
+    return out
+
+
+def _socket_drops(port: int) -> int:
+    """Datagrams the kernel dropped for the UDP socket bound to 127.0.0.1:port (its buffer full)."""
+    with open("/proc/net/udp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if int(cols[1].split(":")[1], 16) == port:
+                return int(cols[-1])
+    return -1
 
 
 def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(tmp_path):
     sitl = Sitl(tmp_path, "hostile", speed=1, extra_args=["--stats"]).start()
     gcs = MavClient(sitl.gcs_port)
     api = MavClient(sitl.api_port, source_system=245, source_component=190)
+    msrv = None
     for c in (gcs, api):
         # A Python client on a loaded machine: room for the streams while its thread waits.
         c.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -199,13 +259,25 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         nan = math.nan
         assert gcs.command_long(mavlink.MAV_CMD_NAV_TAKEOFF, (nan,) * 7).result == ACCEPTED
         gcs.recv("GLOBAL_POSITION_INT", 30, lambda m: abs(m.relative_alt / 1000.0 - 5.0) < 0.05, "hovering at 5 m")
-        time.sleep(2.0)
+        # A MAVSDK client too (mavsdk_server, as MAVSDK apps run it), connecting out to the API
+        # link's local port: a peer of its own beside the pymavlink API client.
+        import mavsdk_grpc
+
+        server = os.path.join(os.path.dirname(mavsdk_grpc.__file__), "bin", "mavsdk_server")
+        grpc_port = free_tcp_port()
+        msrv_log_path = tmp_path / "mavsdk_server.log"
+        msrv_log = open(msrv_log_path, "wb")
+        msrv = subprocess.Popen([server, "-p", str(grpc_port), f"udpout://127.0.0.1:{sitl.api_local_port}"],
+                                stdout=msrv_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+        time.sleep(3.0)
         attack_s = float(os.environ.get("CHADC_HOSTILE_S", "12"))
         rate = float(os.environ.get("CHADC_HOSTILE_RATE", "4000"))
         stop = threading.Event()
-        gaps: list[float] = []
+        gaps: dict[str, list[float]] = {"kernel": [], "app": []}
         alts: list[float] = []
-        api_gaps: list[float] = []
+        api_gaps: dict[str, list[float]] = {"kernel": [], "app": []}
+        udp0 = _udp_counters()
         api_alts: list[float] = []
         t_end = time.monotonic() + attack_s + 3
         watchers = [threading.Thread(target=_heartbeat_gaps, args=(gcs, stop, gaps, alts, t_end)),
@@ -223,9 +295,11 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         ka = threading.Thread(target=keepalive)
         ka.start()
         ports = ["--port", str(sitl.gcs_local_port), "--port", str(sitl.api_local_port)]
+        # CHADC_HOSTILE_RATE=0: the start-byte junk alone.
         hostile = subprocess.Popen([sys.executable, str(TOOLS / "hostile.py"), *ports,
-                                    "--count", str(int(rate * attack_s)), "--rate", str(rate),
-                                    "--duration", str(attack_s)], stdout=subprocess.PIPE, text=True)
+                                    "--count", str(max(1, int(rate * attack_s))), "--rate", str(max(rate, 1)),
+                                    "--duration", str(attack_s if rate > 0 else 0)],
+                                   stdout=subprocess.PIPE, text=True)
         junk = subprocess.Popen([sys.executable, str(TOOLS / "hostile.py"), *ports, "--kinds", "startbytes",
                                  "--rate", "40", "--count", str(int(40 * attack_s)), "--duration", str(attack_s)],
                                 stdout=subprocess.PIPE, text=True)
@@ -235,23 +309,58 @@ def test_hostile_traffic_leaves_the_ground_station_its_heartbeat_and_the_hover(t
         stop.set()
         for t in (*watchers, ka):
             t.join(timeout=10)
+        udp1 = _udp_counters()
+        drops = {"vehicle GCS": _socket_drops(sitl.gcs_local_port), "vehicle API": _socket_drops(sitl.api_local_port),
+                 "GCS client": _socket_drops(sitl.gcs_port), "API client": _socket_drops(sitl.api_port)}
+        print("datagrams dropped by the kernel on full socket buffers:", drops)
         print(h_out, j_out)
-        assert gaps and api_gaps, "no heartbeats during the attack"
-        assert max(gaps) < 1.5, f"GCS heartbeat gap {max(gaps):.2f} s"
-        assert max(api_gaps) < 1.5, f"API heartbeat gap {max(api_gaps):.2f} s"
+        print("loopback UDP counters during the attack:", {k: udp1[k] - udp0[k] for k in udp0})
+        print(f"heartbeat gap max at arrival: GCS {max(gaps['kernel'], default=0):.3f} s, "
+              f"API {max(api_gaps['kernel'], default=0):.3f} s; as the Python threads saw them: "
+              f"GCS {max(gaps['app'], default=0):.3f} s, API {max(api_gaps['app'], default=0):.3f} s")
+        assert drops["GCS client"] == 0 and drops["API client"] == 0, drops
+        assert gaps["kernel"] and api_gaps["kernel"], "no heartbeats during the attack"
+        assert max(gaps["kernel"]) < 1.5, f"GCS heartbeat gap {max(gaps['kernel']):.2f} s"
+        assert max(api_gaps["kernel"]) < 1.5, f"API heartbeat gap {max(api_gaps['kernel']):.2f} s"
         assert alts and max(abs(a - 5.0) for a in alts) < 0.5, (min(alts), max(alts))
+        # MAVSDK kept the vehicle through the attack (it logs a heartbeat timeout after 3 s
+        # without one) and still reads its telemetry.
+        from mavsdk_grpc import System
+
+        async def mavsdk_check():
+            system = System(mavsdk_server_address="127.0.0.1", port=grpc_port)
+            await system.connect()
+            await first_match(system.core.connection_state(), lambda c: c.is_connected, "is_connected")
+            return await first_match(system.telemetry.position(), lambda p: True, "a position")
+
+        loop = Loop()
+        try:
+            pos = loop.run(mavsdk_check(), 20, "MAVSDK after the attack")
+        finally:
+            loop.close()
+            msrv.terminate()
+            msrv.wait(timeout=10)
+            msrv_log.close()
+        msrv_text = msrv_log_path.read_text(errors="replace")
+        print("mavsdk_server:", "\n".join(msrv_text.splitlines()[-8:]))
+        assert abs(pos.relative_altitude_m - 5.0) < 0.5, pos
+        assert not re.search(r"timed out|timeout|disconnected", msrv_text, re.I), msrv_text[-2000:]
         assert armed(gcs.wait_heartbeat(5))
         with open(f"/proc/{sitl.proc.pid}/status") as f:
             hwm_kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM"))
         assert hwm_kb < 20 * 1024, f"peak RSS {hwm_kb} kB"
-        print(f"GCS heartbeat gap max {max(gaps):.3f} s, API {max(api_gaps):.3f} s; "
+        print(f"GCS heartbeat gap max {max(gaps['kernel']):.3f} s, API {max(api_gaps['kernel']):.3f} s; "
               f"altitude {min(alts):.3f}..{max(alts):.3f} m; peak RSS {hwm_kb} kB")
     finally:
+        if msrv is not None and msrv.poll() is None:
+            msrv.terminate()
+            msrv.wait(timeout=10)
         gcs.close()
         api.close()
         code = sitl.stop()
     assert code == 0
     log = sitl.log_path.read_text(errors="replace")
+    print("\n".join(l for l in log.splitlines() if "link:" in l or "stats:" in l or "rx " in l)[-4000:])
     assert "panicked" not in log
     assert "schedule restarted" not in log, log[-3000:]
     # The exit statistics count the refusals by reason.
