@@ -314,8 +314,8 @@ fn parse_positions(text: &str, default_alt_m: f64) -> Result<Vec<Geodetic>> {
     Ok(out)
 }
 
-/// One link's tlog, stamped by the caller (Unix start time plus vehicle time), written by its
-/// own thread (see [`super::tlog_writer`]).
+/// One link's tlog, stamped by the caller (Unix start time plus vehicle time), written by the
+/// process's tlog writer thread (see [`super::tlog_writer`]).
 pub struct Tlog(Option<TlogThread>);
 
 impl Tlog {
@@ -333,21 +333,28 @@ impl Tlog {
 
     /// Append `frame` stamped `unix_us` (never waits on the disk).
     pub fn write(&mut self, unix_us: u64, frame: &[u8]) {
-        if let Some(w) = self.0.as_ref() {
+        if let Some(w) = self.0.as_mut() {
             w.write(unix_us, frame);
+        }
+    }
+
+    /// Once per tick: hand what is buffered to the writer when it is due (`now`: wall clock).
+    pub fn pump(&mut self, now: std::time::Instant) {
+        if let Some(w) = self.0.as_mut() {
+            w.pump(now);
         }
     }
 
     /// Push the buffered frames to the file (the log protocol is about to read it).
     pub fn flush(&mut self) {
-        if let Some(w) = self.0.as_ref() {
+        if let Some(w) = self.0.as_mut() {
             w.flush();
         }
     }
 
     /// The write failure that stopped this tlog, once (the runner tells every peer).
-    pub fn take_failure(&self) -> Option<String> {
-        self.0.as_ref().and_then(TlogThread::take_failure)
+    pub fn take_failure(&mut self) -> Option<String> {
+        self.0.as_mut().and_then(TlogThread::take_failure)
     }
 
     /// Write what is buffered, close, and report frames written and lost.

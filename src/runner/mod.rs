@@ -1,6 +1,6 @@
 //! Runners: headless batch runs ([`batch`]) and the real-time vehicle: [`station`] (one vehicle
 //! and its links, sans-IO), [`live`] (the command line, identities and tlogs), [`fleet`] (the tick threads: sockets, pacing, receive budget), [`wait`] (a thread's one timer and its sockets), [`vehicle`] (the simulation
-//! and autopilot stepped together), [`tlog_writer`] (the tlog on its own thread).
+//! and autopilot stepped together), [`tlog_writer`] (every tlog on one writer thread).
 pub mod batch;
 pub mod config;
 pub mod fleet;
