@@ -294,6 +294,44 @@ pub struct Link {
     transfer_clock_us: Option<u64>,
     /// Budgets, signing, refusal counters (see `guard`).
     guard: guard::Guard,
+    /// The streams' wall-clock budget, while a transfer clock (the wall clock) is set.
+    wall_budget: WallBudget,
+}
+
+/// Bytes per second of wall time a link's streams may send faster than real time. The stream
+/// rates run on vehicle time, so at `--speed 200` the default streams alone would be about
+/// 100 000 frames per wall second on each link: more than a MAVLink client on a busy machine
+/// parses (mavsdk_server dropped acks and mission requests in its full socket buffer, and
+/// commands and uploads timed out). Within this budget (about 18 times the default streams of
+/// one link at speed 1, so below about `--speed 18` nothing changes) every stream keeps its
+/// vehicle-time rate; above it, stream messages are skipped (thinned) until the budget refills,
+/// as PX4 slows its streams to a link's data rate. Replies and event messages (acks,
+/// parameters, mission, FTP, MISSION_CURRENT on change, the heartbeat) are never skipped.
+pub const WALL_STREAM_BYTES_PER_S: u64 = 500_000;
+
+/// A token bucket on the transfer clock (see [`WALL_STREAM_BYTES_PER_S`]).
+#[derive(Debug, Default)]
+struct WallBudget {
+    /// May go below zero: the message that overdraws it is the last until the refill.
+    tokens: i64,
+    last_us: Option<u64>,
+    /// Stream messages skipped for it.
+    skipped: u64,
+}
+
+impl WallBudget {
+    /// Refill up to `now_us` (wall clock; burst: one wall millisecond's worth, at least 2 kB).
+    fn refill(&mut self, now_us: u64) {
+        let cap = (WALL_STREAM_BYTES_PER_S / 1_000).max(2_048) as i64;
+        let Some(last) = self.last_us.replace(now_us) else {
+            // The first tick on this clock starts with a full bucket.
+            self.tokens = cap;
+            return;
+        };
+        let dt = now_us.saturating_sub(last);
+        let add = (dt.min(1_000_000) * WALL_STREAM_BYTES_PER_S / 1_000_000) as i64;
+        self.tokens = (self.tokens + add).min(cap);
+    }
 }
 
 fn finite(v: f32) -> Option<f64> {
@@ -370,7 +408,13 @@ impl Link {
             params_broadcast_at: None,
             transfer_clock_us: None,
             guard: guard::Guard::new(),
+            wall_budget: WallBudget::default(),
         }
+    }
+
+    /// Stream messages skipped for the wall-clock stream budget ([`WALL_STREAM_BYTES_PER_S`]).
+    pub fn wall_throttled(&self) -> u64 {
+        self.wall_budget.skipped
     }
 
     /// Run the transfer protocols' retry and give-up timers (mission upload, FTP) on this clock
@@ -493,6 +537,10 @@ impl Link {
     pub fn poll(&mut self, now_us: u64, api: &mut dyn VehicleApi, out: &mut Outbox) {
         self.guard.new_tick(now_us);
         self.encoder.set_timestamp(self.guard.timestamp(now_us));
+        let wall = self.transfer_clock_us;
+        if let Some(w) = wall {
+            self.wall_budget.refill(w);
+        }
         {
             let api: &dyn VehicleApi = api;
             let st = api.status();
@@ -501,18 +549,28 @@ impl Link {
                 encoder,
                 stats,
                 guard,
+                wall_budget,
                 ..
             } = self;
             let mut emit = |m: &MavMessage| {
-                // The heartbeat always goes out; other streams only within the budget.
-                if m.message_id() != telemetry::id::HEARTBEAT && !guard.stream_allowed() {
-                    return;
+                // The heartbeat always goes out; other streams only within the budgets.
+                if m.message_id() != telemetry::id::HEARTBEAT {
+                    if !guard.stream_allowed() {
+                        return;
+                    }
+                    if wall.is_some() && wall_budget.tokens <= 0 {
+                        wall_budget.skipped += 1;
+                        return;
+                    }
                 }
                 let s = out.tx.len();
                 let n = encoder.encode(m, &mut out.tx);
                 out.tx_frames.push((s, n));
                 stats.tx_frames += 1;
                 guard.spend(n);
+                if wall.is_some() {
+                    wall_budget.tokens -= n as i64;
+                }
             };
             scheduler.due(now_us, |id| {
                 if id == telemetry::id::MISSION_CURRENT {

@@ -807,6 +807,40 @@ fn every_stream_at_1_khz_stays_within_the_link_s_transmit_budget() {
     assert!(link.guard().stats().tx_throttled > 100_000);
 }
 
+/// Issue 11: faster than real time the default streams fit the client's wall-clock budget. At
+/// speed 200 (a 1 ms tick every 5 us of wall time) 10 s of vehicle time (50 ms of wall time)
+/// send at most WALL_STREAM_BYTES_PER_S * 50 ms plus a burst, every heartbeat still goes out at
+/// 1 Hz of vehicle time, and the skipped messages are counted; at speed 4 nothing is skipped.
+#[test]
+fn faster_than_real_time_the_streams_fit_the_wall_clock_budget() {
+    use crate::link::WALL_STREAM_BYTES_PER_S;
+    let run = |wall_per_tick_us: u64| {
+        let mut v = TestVehicle::new();
+        let mut link = Link::new(LinkKind::Api, 1);
+        let (mut bytes, mut heartbeats) = (0usize, 0);
+        let mut out = Outbox::new();
+        for k in 0..10_000u64 {
+            out.clear();
+            link.set_transfer_clock(k * wall_per_tick_us);
+            link.poll(k * 1_000, &mut v, &mut out);
+            for f in out.tx_frames() {
+                bytes += f.len();
+                heartbeats += usize::from(f[7] == 0 && f[8] == 0 && f[9] == 0);
+            }
+        }
+        (bytes, heartbeats, link.wall_throttled())
+    };
+    let (bytes, heartbeats, skipped) = run(5);
+    let cap = (WALL_STREAM_BYTES_PER_S / 20) as usize + 2_048 + 300;
+    assert!(bytes <= cap, "{bytes} B in 50 ms of wall time > {cap}");
+    assert!(bytes >= cap / 2, "{bytes} B: the streams use the budget");
+    assert!((10..=11).contains(&heartbeats), "{heartbeats} heartbeats");
+    assert!(skipped > 1_000, "{skipped} skipped");
+    let (bytes4, heartbeats4, skipped4) = run(250);
+    assert_eq!(skipped4, 0, "speed 4: nothing skipped ({bytes4} B)");
+    assert!((10..=11).contains(&heartbeats4));
+}
+
 fn attitude_target_msg(mask: u8, q: [f32; 4], rates: [f32; 3], thrust: f32) -> MavMessage {
     MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
         time_boot_ms: 0,

@@ -146,42 +146,92 @@ struct Wire {
     budget_stops: u64,
     /// The datagram being packed (capacity [`MAX_DATAGRAM`], kept: no allocation per tick).
     pack: Vec<u8>,
-    /// Where each packed frame starts.
+    /// Where each packed frame starts, and its tlog stamp.
     offsets: [u16; MAX_PACKED],
+    stamps: [u64; MAX_PACKED],
     /// Frames packed.
     packed: usize,
+    /// Where the packed frames go (the link's peers when the first was packed).
+    pack_dests: [Option<SocketAddr>; MAX_DESTS],
+    /// When the first packed frame was packed (faster than real time a datagram collects the
+    /// frames of several ticks, up to [`HOLD_WALL`]).
+    pack_since: Option<Instant>,
 }
+
+/// The most destinations a link sends to (its peers; `link::peers` keeps at most 4).
+const MAX_DESTS: usize = 8;
+/// Faster than real time, frames wait at most this long (wall clock) to fill a datagram: at
+/// `--speed 200` a tick is 5 us of wall time and most ticks send one frame or none, so sending
+/// each tick's frames at once cost a system call per frame (a third of the tick thread's time)
+/// and flooded the client with tiny datagrams. One wall millisecond is one tick at speed 1.
+const HOLD_WALL: Duration = Duration::from_millis(1);
 
 impl Wire {
     /// Log the frames that came in, send the frames to send; a frame is logged only once it went
     /// out (one that could not be sent is counted as dropped, not logged). Frames to the same
-    /// peer are packed into datagrams of at most [`MAX_DATAGRAM`] bytes (MAVLink over UDP allows
+    /// peers are packed into datagrams of at most [`MAX_DATAGRAM`] bytes (MAVLink over UDP allows
     /// several frames per datagram; every client here reads them all): a 100-vehicle fleet makes
-    /// a fraction of the system calls.
-    fn transmit(&mut self, out: &LinkOutput, stamp_us: u64) {
-        for f in out.rx_frames() {
+    /// a fraction of the system calls. With `hold`, the last datagram is kept to be filled by
+    /// later ticks ([`Wire::flush_if_old`] sends it).
+    fn transmit(&mut self, out: &LinkOutput, stamp_us: u64, hold: bool) {
+        let mut rx = out.rx_frames().peekable();
+        if rx.peek().is_some() {
+            // The tlog keeps its order: what waits to be sent is sent (and logged) first.
+            self.flush_pack();
+        }
+        for f in rx {
             self.tlog.write(stamp_us, f);
         }
         // Every peer of the link gets every datagram (link::peers).
-        let dest = out.dests();
+        let dests = out.dests();
+        let same = dests.len() <= MAX_DESTS
+            && self.pack_dests.iter().flatten().count() == dests.len()
+            && dests
+                .iter()
+                .zip(self.pack_dests.iter())
+                .all(|(d, p)| Some(*d) == *p);
+        if !same {
+            self.flush_pack();
+            self.pack_dests = [None; MAX_DESTS];
+            for (p, d) in self.pack_dests.iter_mut().zip(dests) {
+                *p = Some(*d);
+            }
+        }
         for f in out.tx_frames() {
             if self.pack.len() + f.len() > MAX_DATAGRAM || self.packed == MAX_PACKED {
-                self.flush_pack(dest, stamp_us);
+                self.flush_pack();
+            }
+            if self.packed == 0 {
+                self.pack_since = hold.then(Instant::now);
             }
             self.offsets[self.packed] = self.pack.len() as u16;
+            self.stamps[self.packed] = stamp_us;
             self.pack.extend_from_slice(f);
             self.packed += 1;
         }
-        self.flush_pack(dest, stamp_us);
+        if !hold {
+            self.flush_pack();
+        }
     }
 
-    fn flush_pack(&mut self, dests: &[SocketAddr], stamp_us: u64) {
+    /// Send the held datagram if it waited [`HOLD_WALL`].
+    fn flush_if_old(&mut self, now: Instant) {
+        if self
+            .pack_since
+            .is_some_and(|t| now.saturating_duration_since(t) >= HOLD_WALL)
+        {
+            self.flush_pack();
+        }
+    }
+
+    fn flush_pack(&mut self) {
+        self.pack_since = None;
         if self.packed == 0 {
             return;
         }
         let n = self.packed as u64;
         let mut reached = false;
-        for dest in dests {
+        for dest in self.pack_dests.iter().flatten() {
             reached |= self.socket.send_to(&self.pack, dest).is_ok();
         }
         if reached {
@@ -193,7 +243,7 @@ impl Wire {
                 } else {
                     self.pack.len()
                 };
-                self.tlog.write(stamp_us, &self.pack[start..end]);
+                self.tlog.write(self.stamps[i], &self.pack[start..end]);
             }
         } else {
             self.dropped += n;
@@ -212,6 +262,8 @@ struct Slot {
     wires: [Wire; 2],
     lateness: Lateness,
     unix_start_us: u64,
+    /// Faster than real time: datagrams collect several ticks' frames (see [`HOLD_WALL`]).
+    hold: bool,
 }
 
 impl Slot {
@@ -219,29 +271,35 @@ impl Slot {
         self.unix_start_us + self.station.vehicle().time_us()
     }
 
-    fn transmit(wires: &mut [Wire; 2], output: &Output, stamp_us: u64) {
+    fn transmit(wires: &mut [Wire; 2], output: &Output, stamp_us: u64, hold: bool) {
         for w in wires.iter_mut() {
-            w.transmit(output.link(w.kind), stamp_us);
+            w.transmit(output.link(w.kind), stamp_us, hold);
         }
     }
 
-    fn tick(&mut self) {
+    /// One tick at wall time `now`.
+    fn tick(&mut self, now: Instant) {
         if self.station.take_log_flush_request() {
             // The log protocol lists the tlogs on this tick: all they hold so far.
             for w in self.wires.iter_mut() {
+                w.flush_pack();
                 w.tlog.flush();
             }
         }
         // Stamped at the tick's start (the step is 1 ms: the tlog's order is unchanged).
         let stamp = self.stamp_us();
         let out = self.station.tick();
-        Self::transmit(&mut self.wires, out, stamp);
+        Self::transmit(&mut self.wires, out, stamp, self.hold);
         self.harden_checks(stamp);
         for w in self.wires.iter_mut() {
             if w.pending && w.budget == 0 {
                 w.budget_stops += 1;
             }
             w.budget = RX_BUDGET;
+            if self.hold {
+                w.flush_if_old(now);
+            }
+            w.tlog.pump(now);
         }
     }
 
@@ -249,7 +307,7 @@ impl Slot {
         let stamp = self.stamp_us();
         let kind = self.wires[link].kind;
         let out = self.station.on_datagram(kind, datagram, from);
-        Self::transmit(&mut self.wires, out, stamp);
+        Self::transmit(&mut self.wires, out, stamp, self.hold);
     }
 
     /// A tlog that stopped is told to every peer (STATUSTEXT CRITICAL); a key set by
@@ -265,7 +323,7 @@ impl Slot {
                 let out = self
                     .station
                     .announce(crate::autopilot::Severity::Critical, &text);
-                Self::transmit(&mut self.wires, out, stamp);
+                Self::transmit(&mut self.wires, out, stamp, false);
             }
         }
         if self.station.take_key_change() {
@@ -518,13 +576,14 @@ impl Group {
             if now >= next_deadline {
                 for slot in self.slots.iter_mut() {
                     // At `--speed max` there is no deadline: every tick counts as on time.
-                    let late = if tick_wall > Duration::ZERO {
-                        Instant::now().saturating_duration_since(next_deadline)
+                    let (t, late) = if tick_wall > Duration::ZERO {
+                        let t = Instant::now();
+                        (t, t.saturating_duration_since(next_deadline))
                     } else {
-                        Duration::ZERO
+                        (now, Duration::ZERO)
                     };
                     slot.lateness.record(late);
-                    slot.tick();
+                    slot.tick(t);
                 }
                 if let Some(sh) = self.shared.as_mut() {
                     if sh.pending && sh.budget == 0 {
@@ -614,6 +673,7 @@ impl Group {
             super::live::save_signing_key(s.config.signing_key.as_deref(), &s.station);
             for w in s.wires.iter_mut() {
                 let name = link_name(w.kind);
+                w.flush_pack();
                 if let Err(e) = w.tlog.finish(name) {
                     tracing::warn!("vehicle {}: {name} tlog: {e:#}", s.index);
                 }
@@ -704,7 +764,10 @@ pub fn run(
             budget_stops: 0,
             pack: Vec::with_capacity(MAX_DATAGRAM),
             offsets: [0; MAX_PACKED],
+            stamps: [0; MAX_PACKED],
             packed: 0,
+            pack_dests: [None; MAX_DESTS],
+            pack_since: None,
         };
         let mut wires = [
             wire(LinkKind::Gcs, gcs, shared_socket.is_some(), tlog_gcs),
@@ -712,7 +775,7 @@ pub fn run(
         ];
         // First heartbeat (and every stream) at once.
         let out = station.tick();
-        Slot::transmit(&mut wires, out, opts.unix_start_us);
+        Slot::transmit(&mut wires, out, opts.unix_start_us, false);
         let t = index % threads;
         let slot = groups[t].len();
         if routes[usize::from(config.system_id)].is_some() {
@@ -726,6 +789,7 @@ pub fn run(
             wires,
             lateness: Lateness::default(),
             unix_start_us: opts.unix_start_us,
+            hold: opts.speed > 1.0,
         });
     }
     tracing::info!(
