@@ -39,6 +39,10 @@ def test_battery_status_and_sys_status_report_the_pack_and_sag_under_load(sitl, 
     assert "BAT1_V_EMPTY" in wait_text(gcs, "BAT1_V_CHARGED")
     assert set_int(gcs, "BAT1_N_CELLS", 4) == 4
     arm_and_take_off(gcs, 5.0)
+    # Let the arrival's braking pass (3 s of vehicle time): the two messages below are sampled up to
+    # 1 s apart, and while the vehicle still decelerates the current moves by more than 3 A in that.
+    t0 = gcs.recv("GLOBAL_POSITION_INT", 5).time_boot_ms
+    gcs.recv("GLOBAL_POSITION_INT", wall_s(5), lambda m: m.time_boot_ms > t0 + 3000, "3 s of hover")
     b = gcs.recv("BATTERY_STATUS", 5)
     current_a = b.current_battery / 100.0
     assert 12.0 < current_a < 25.0, f"hover current {current_a} A"

@@ -259,9 +259,12 @@ def test_run_mission_preloads_and_flies_the_square(planned):
     arm_and_start(c, len(got) - 1)
     seen = fly_to_completion(c, len(got), wall_s(150, 60))
     assert_progress_in_order(seen, len(got))
-    for g in got[1:5]:  # the four corners, 10 m up
+    # The four corners, 10 m up. They have no hold time, so the vehicle flies through them at PX4's
+    # corner speed and counts each reached inside NAV_ACC_RAD (2 m), as PX4 does; the track (sampled
+    # at the position stream's rate) passes each within that radius.
+    for g in got[1:5]:
         n, e = ne_of(g["x"] * 1e-7, g["y"] * 1e-7)
-        assert closest_m(seen["track"], n, e, 10.0) < 1.0, f"corner {n:.1f} N {e:.1f} E"
+        assert closest_m(seen["track"], n, e, 10.0) < 2.0, f"corner {n:.1f} N {e:.1f} E"
     n, e, up = seen["track"][-1]
     assert math.hypot(n, e) < 1.0 and abs(up) < 0.2, "RTL lands at home"
 
