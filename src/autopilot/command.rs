@@ -75,6 +75,20 @@ pub struct OffboardSetpoint {
     pub yaw_rate_ned_radps: Option<f64>,
 }
 
+/// A FOLLOW_TARGET (#144) report as PX4 reads it: position and velocity; the rest of the
+/// message (`est_capabilities`, attitude, rates, covariances) is not used, as on PX4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowTargetReport {
+    /// Latitude (deg; `lat` x 1e-7). Out of -90..90 means "no position".
+    pub lat_deg: f64,
+    /// Longitude (deg). Out of -180..180 means "no position".
+    pub lon_deg: f64,
+    /// Altitude (m AMSL); NaN means "no position".
+    pub alt_amsl_m: f64,
+    /// Velocity (m/s, NED); a NaN component means "no velocity".
+    pub vel_ned_mps: [f64; 3],
+}
+
 /// Speed kinds of MAV_CMD_DO_CHANGE_SPEED param 1.
 /// A SET_ATTITUDE_TARGET in MAVLink's conventions, its `type_mask` applied: `None` is ignored.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -168,6 +182,8 @@ pub enum VehicleCommand {
     ManualControl(Sticks),
     /// SET_ATTITUDE_TARGET: an offboard attitude or body-rate setpoint.
     OffboardAttitude(AttitudeSetpoint),
+    /// FOLLOW_TARGET: where the target of follow-me is (no ACK).
+    FollowTarget(FollowTargetReport),
     MissionStart {
         /// Param 1.
         first_item: Option<u16>,

@@ -15,6 +15,7 @@ pub mod command;
 pub mod commander;
 pub mod events;
 pub mod failsafe;
+pub mod follow;
 pub mod gain_table;
 pub mod geofence;
 pub mod land_detector;

@@ -27,6 +27,8 @@ pub const PX4_AUTO_MISSION: u8 = 4;
 pub const PX4_AUTO_RTL: u8 = 5;
 /// AUTO.LAND.
 pub const PX4_AUTO_LAND: u8 = 6;
+/// AUTO.FOLLOW_TARGET.
+pub const PX4_AUTO_FOLLOW_TARGET: u8 = 8;
 
 /// A flight mode with PX4 semantics. The stick modes (Position, Altitude, Stabilized, Manual,
 /// Acro) need manual control (MANUAL_CONTROL: `super::manual`).
@@ -54,6 +56,8 @@ pub enum FlightMode {
     Mission,
     /// OFFBOARD: follow SET_POSITION_TARGET_* setpoints.
     Offboard,
+    /// AUTO.FOLLOW_TARGET: follow the FOLLOW_TARGET reports (`super::follow`).
+    FollowTarget,
 }
 
 impl FlightMode {
@@ -71,6 +75,7 @@ impl FlightMode {
             FlightMode::Return => (PX4_MAIN_AUTO, PX4_AUTO_RTL),
             FlightMode::Mission => (PX4_MAIN_AUTO, PX4_AUTO_MISSION),
             FlightMode::Offboard => (PX4_MAIN_OFFBOARD, 0),
+            FlightMode::FollowTarget => (PX4_MAIN_AUTO, PX4_AUTO_FOLLOW_TARGET),
         }
     }
 
@@ -95,6 +100,7 @@ impl FlightMode {
             (PX4_MAIN_AUTO, PX4_AUTO_RTL) => Some(FlightMode::Return),
             (PX4_MAIN_AUTO, PX4_AUTO_MISSION) => Some(FlightMode::Mission),
             (PX4_MAIN_OFFBOARD, _) => Some(FlightMode::Offboard),
+            (PX4_MAIN_AUTO, PX4_AUTO_FOLLOW_TARGET) => Some(FlightMode::FollowTarget),
             _ => None,
         }
     }
@@ -106,8 +112,8 @@ impl FlightMode {
         match (main, sub) {
             // RATTITUDE (older PX4).
             (8, _) => "Mode denied: this PX4 mode is not implemented here",
-            // POSCTL.ORBIT / SLOW; AUTO.READY, FOLLOW_TARGET, PRECLAND, VTOL_TAKEOFF; TERMINATION.
-            (PX4_MAIN_POSCTL, 1 | 2) | (PX4_MAIN_AUTO, 1 | 8 | 9 | 10) | (10, _) => {
+            // POSCTL.ORBIT / SLOW; AUTO.READY, PRECLAND, VTOL_TAKEOFF; TERMINATION.
+            (PX4_MAIN_POSCTL, 1 | 2) | (PX4_MAIN_AUTO, 1 | 9 | 10) | (10, _) => {
                 "Mode denied: this PX4 mode is not implemented here"
             }
             _ => "Mode denied: not a PX4 mode (custom_mode main << 16 | sub << 24)",
@@ -149,6 +155,7 @@ impl FlightMode {
             FlightMode::Return => "Return",
             FlightMode::Mission => "Mission",
             FlightMode::Offboard => "Offboard",
+            FlightMode::FollowTarget => "Follow Me",
         }
     }
 }
@@ -183,6 +190,7 @@ mod tests {
         assert_eq!(FlightMode::Stabilized.custom_mode(), 0x0007_0000);
         assert_eq!(FlightMode::Manual.custom_mode(), 0x0001_0000);
         assert_eq!(FlightMode::Acro.custom_mode(), 0x0005_0000);
+        assert_eq!(FlightMode::FollowTarget.custom_mode(), 0x0804_0000);
     }
 
     #[test]
@@ -199,6 +207,7 @@ mod tests {
             FlightMode::Stabilized,
             FlightMode::Manual,
             FlightMode::Acro,
+            FlightMode::FollowTarget,
         ] {
             assert_eq!(FlightMode::from_custom_mode(m.custom_mode()), Some(m));
             let (a, b) = m.px4_modes();

@@ -86,6 +86,8 @@ pub enum ModeState {
     Mission(MissionModeState),
     /// OFFBOARD (the setpoint stream itself outlives the mode: [`super::offboard`]).
     Offboard,
+    /// AUTO.FOLLOW_TARGET (its state is the commander's [`super::follow::FollowMe`]).
+    FollowTarget,
 }
 
 impl ModeState {
@@ -131,6 +133,7 @@ impl ModeState {
             ModeState::Return(_) => FlightMode::Return,
             ModeState::Mission(_) => FlightMode::Mission,
             ModeState::Offboard => FlightMode::Offboard,
+            ModeState::FollowTarget => FlightMode::FollowTarget,
         }
     }
 

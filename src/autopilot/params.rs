@@ -352,12 +352,12 @@ param_table! {
     Bat1RInternal => "BAT1_R_INTERNAL", Real, 0.005, 0.0, 0.5, "Ohm", false, "Internal resistance of the pack (the voltage sags by I R under load)";
     SimBatMinPct => "SIM_BAT_MIN_PCT", Real, 50.0, 0.0, 100.0, "%", false, "Simulated battery stops draining at this charge (PX4 name; 0 lets the battery failsafes trigger)";
     SimBatDrainF => "SIM_BAT_DRAIN_F", Real, 1.0, 0.0, 1000.0, "", false, "Simulated battery drains this many times faster than its current (ours; for tests)";
-    FlwTgtHt => "FLW_TGT_HT", Real, 8.0, 8.0, 100.0, "m", false, "Follow target: height above home (2D) or the target (3D)", stored_only = true;
-    FlwTgtDst => "FLW_TGT_DST", Real, 8.0, 1.0, 100.0, "m", false, "Follow target: horizontal distance to the target", stored_only = true;
-    FlwTgtFa => "FLW_TGT_FA", Real, 180.0, -180.0, 180.0, "deg", false, "Follow target: angle to the target's heading (0 in front, 90 right, 180 behind)", stored_only = true;
-    FlwTgtRs => "FLW_TGT_RS", Real, 0.1, 0.0, 1.0, "", false, "Follow target: responsiveness filter (0 fastest, 1 no update)", stored_only = true;
-    FlwTgtAltM => "FLW_TGT_ALT_M", Int, 0, 0, 2, "", false, "Follow target: altitude mode", long_description = "0 2D tracking at a fixed height above home, 1 2D tracking with terrain, 2 3D tracking of the target's altitude.", stored_only = true;
-    FlwTgtMaxVel => "FLW_TGT_MAX_VEL", Real, 5.0, 0.0, 20.0, "m/s", false, "Follow target: largest orbital speed when the follow angle changes", stored_only = true;
+    FlwTgtHt => "FLW_TGT_HT", Real, 8.0, 8.0, 100.0, "m", false, "Follow target: height above home (FLW_TGT_ALT_M 0, 1) or above the target (2); the throttle stick adjusts it in flight (up to 100 m)";
+    FlwTgtDst => "FLW_TGT_DST", Real, 8.0, 1.0, 100.0, "m", false, "Follow target: horizontal distance to the target; the pitch stick adjusts it in flight (up to 100 m)";
+    FlwTgtFa => "FLW_TGT_FA", Real, 180.0, -180.0, 180.0, "deg", false, "Follow target: where to follow from, clockwise from the target's course (0 in front, 90 right, 180 behind); the roll stick adjusts it in flight";
+    FlwTgtRs => "FLW_TGT_RS", Real, 0.1, 0.0, 1.0, "", false, "Follow target: responsiveness of the target estimator (lower follows changes faster but passes more noise; taken as 0.1 below it, 1 never updates)";
+    FlwTgtAltM => "FLW_TGT_ALT_M", Int, 0, 0, 2, "", false, "Follow target: altitude mode", long_description = "0 2D tracking at FLW_TGT_HT above home, 1 2D tracking at FLW_TGT_HT above the terrain (the same as 0 over this simulator's flat ground), 2 3D tracking at FLW_TGT_HT above the target's altitude.";
+    FlwTgtMaxVel => "FLW_TGT_MAX_VEL", Real, 5.0, 0.0, 20.0, "m/s", false, "Follow target: largest tangential speed round the target when the follow angle changes";
     MpcXyP => "MPC_XY_P", Real, 0.95, 0.0, 2.0, "1/s", false, "Horizontal position proportional gain (this vehicle's position loop is CHADC's: CTL_*)", stored_only = true;
     MpcXyTrajP => "MPC_XY_TRAJ_P", Real, 0.5, 0.1, 1.0, "", false, "Share of MPC_ACC_HOR used for the speed limit at pass-through waypoint corners (read when a mission is loaded)";
     MpcXyErrMax => "MPC_XY_ERR_MAX", Real, 2.0, 0.1, 10.0, "m", false, "Tracking error above which the trajectory slows down", stored_only = true;

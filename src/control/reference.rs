@@ -347,6 +347,13 @@ impl ReferenceGenerator {
         }
     }
 
+    /// The carrot's position (m) and velocity (m/s): the point the output trails by about
+    /// `2 / w`, for a caller that closes its own loop round the generator with velocity targets
+    /// (follow-me), so that its loop sees no lag from the output's smoothing.
+    pub fn carrot(&self) -> (Vector3<f64>, Vector3<f64>) {
+        (self.carrot_m, self.carrot_vel_mps)
+    }
+
     /// The heading target (rad, paper frame, unwrapped).
     pub fn yaw_target(&self) -> f64 {
         self.yaw_target_rad

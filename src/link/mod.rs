@@ -22,7 +22,8 @@ use mavlink::types::CharArray;
 use nalgebra::Vector3;
 
 use crate::autopilot::command::{
-    AltitudeRef, AttitudeSetpoint, GlobalTarget, OffboardFrame, OffboardSetpoint, SpeedKind,
+    AltitudeRef, AttitudeSetpoint, FollowTargetReport, GlobalTarget, OffboardFrame,
+    OffboardSetpoint, SpeedKind,
 };
 use crate::autopilot::manual::Sticks;
 use crate::autopilot::mission_exec::{ExecEvent, MissionRunState};
@@ -892,6 +893,15 @@ impl Link {
                 if self.for_us(d.target_system, d.target_component) =>
             {
                 api.command(VehicleCommand::OffboardAttitude(attitude_setpoint(&d)));
+            }
+            // Follow-me's target (MAVSDK FollowMe, QGC's follow-me): no target ids, no ACK.
+            MavMessage::FOLLOW_TARGET(d) => {
+                api.command(VehicleCommand::FollowTarget(FollowTargetReport {
+                    lat_deg: f64::from(d.lat) * 1e-7,
+                    lon_deg: f64::from(d.lon) * 1e-7,
+                    alt_amsl_m: f64::from(d.alt),
+                    vel_ned_mps: d.vel.map(f64::from),
+                }));
             }
             MavMessage::FILE_TRANSFER_PROTOCOL(d)
                 if self.for_us(d.target_system, d.target_component) =>

@@ -902,3 +902,74 @@ fn manual_control_and_attitude_streams_open_their_modes() {
     assert_eq!(acks(&r)[0].result, MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(v.ap.mode(), FlightMode::Offboard);
 }
+
+#[test]
+fn follow_target_reports_reach_the_follow_me_estimator_in_its_mode() {
+    let mut v = TestVehicle::new();
+    let mut link = Link::new(LinkKind::Api, 1);
+    // 20 m north of home at home altitude, moving north at 2 m/s.
+    let home = v.ap.home();
+    let lon = (home.lon_deg * 1e7).round() as i32;
+    let report = |lat: i32, alt: f32| {
+        MavMessage::FOLLOW_TARGET(FOLLOW_TARGET_DATA {
+            timestamp: 1000,
+            est_capabilities: 1,
+            lat,
+            lon,
+            alt,
+            vel: [2.0, 0.0, 0.0],
+            attitude_q: [1.0, f32::NAN, f32::NAN, f32::NAN],
+            ..FOLLOW_TARGET_DATA::default()
+        })
+    };
+    let north_20m =
+        ((home.lat_deg + (20.0f64 / crate::frames::EARTH_RADIUS_M).to_degrees()) * 1e7).round();
+    let home_alt = home.alt_amsl_m as f32;
+    // Outside the mode: no ACK, not used.
+    assert!(
+        acks(&exchange(
+            &mut link,
+            &mut v,
+            &report(north_20m as i32, home_alt),
+            MavlinkVersion::V2
+        ))
+        .is_empty()
+    );
+    let r = exchange(
+        &mut link,
+        &mut v,
+        &command_long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 8.0, 0.0, 0.0, 0.0, 0.0],
+            (1, 1),
+        ),
+        MavlinkVersion::V2,
+    );
+    assert_eq!(acks(&r)[0].result, MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(v.ap.mode(), FlightMode::FollowTarget);
+    assert!(v.ap.follow_state().estimate(0).is_none());
+    // MAVSDK's unset latitude (INT32_MIN) with a NaN altitude: velocity only, no target.
+    exchange(
+        &mut link,
+        &mut v,
+        &report(i32::MIN, f32::NAN),
+        MavlinkVersion::V2,
+    );
+    assert!(v.ap.follow_state().estimate(0).is_none());
+    v.view.time_us = 1_000_000;
+    assert!(
+        acks(&exchange(
+            &mut link,
+            &mut v,
+            &report(north_20m as i32, home_alt),
+            MavlinkVersion::V2
+        ))
+        .is_empty()
+    );
+    let est = v.ap.follow_state().estimate(1_000_000).expect("a target");
+    assert!(
+        (est.pos_ned_m - nalgebra::Vector3::new(20.0, 0.0, 0.0)).norm() < 0.05,
+        "{est:?}"
+    );
+    assert_eq!(est.vel_ned_mps, nalgebra::Vector3::new(2.0, 0.0, 0.0));
+}

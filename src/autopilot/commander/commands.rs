@@ -91,6 +91,7 @@ impl Autopilot {
             }
             VehicleCommand::ManualControl(sticks) => self.manual_input(sticks, params),
             VehicleCommand::OffboardAttitude(sp) => self.offboard_attitude(sp),
+            VehicleCommand::FollowTarget(r) => self.follow_target_report(r),
             VehicleCommand::MissionStart { first_item } => {
                 if let Some(first) = first_item
                     && !self.mission.start_at(first, &self.mission_snapshot())
@@ -114,6 +115,10 @@ impl Autopilot {
             // then arms).
             if self.mode() == FlightMode::Return && !force {
                 return CommandOutcome::denied("Arming denied: switch to Hold first");
+            }
+            // PX4's mode requirement "prevent arming" (AUTO.FOLLOW_TARGET needs the air).
+            if self.mode() == FlightMode::FollowTarget && !force {
+                return CommandOutcome::denied("Arming denied: Follow Me is not an arming mode");
             }
             self.set_armed(true);
             self.say(Severity::Info, "Armed");
@@ -224,6 +229,18 @@ impl Autopilot {
                 ModeState::Hold
             }
             FlightMode::Land => ModeState::Land,
+            FlightMode::FollowTarget => {
+                // PX4's requirements: a local position (and height); "prevent arming" is
+                // checked at arming.
+                let nav = self.view.nav;
+                if nav.known && !(nav.flags.pos_horiz && nav.flags.pos_vert) {
+                    return CommandOutcome::rejected("Follow Me rejected: no local position");
+                }
+                if self.mode() != FlightMode::FollowTarget {
+                    self.reset_follow(params);
+                }
+                ModeState::FollowTarget
+            }
         };
         if mode == self.mode() && mode != FlightMode::Return {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.

@@ -31,7 +31,7 @@ impl Autopilot {
                 self.refgen.brake()
             }
             ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
-            ModeState::Mission(_) | ModeState::Land => {}
+            ModeState::Mission(_) | ModeState::Land | ModeState::FollowTarget => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
                 self.refgen
@@ -56,7 +56,7 @@ impl Autopilot {
         let up_max = params.f(Param::MpcZVelMaxUp);
         let dn_max = params.f(Param::MpcZVelMaxDn);
         let (vel_xy, vel_up) = match self.mode.state() {
-            ModeState::Offboard => (vmax, up_max),
+            ModeState::Offboard | ModeState::FollowTarget => (vmax, up_max),
             ModeState::Position => (params.f(Param::MpcVelManual).min(vmax), up_max),
             ModeState::Mission(m) => (
                 m.setpoint
@@ -218,6 +218,7 @@ impl Autopilot {
                 }
             }
             ModeState::Position => self.step_position_sticks(params),
+            ModeState::FollowTarget => self.step_follow(view, params, dt_s),
             ModeState::Stick(m) => attitude = Some(self.stick_target(m, view, params, dt_s)),
             ModeState::Hold => {}
         }

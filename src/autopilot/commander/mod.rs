@@ -31,6 +31,7 @@ use crate::plan::MissionItem;
 
 mod commands;
 mod flight;
+mod follow_flight;
 mod manual_flight;
 mod nav;
 mod return_flight;
@@ -149,6 +150,8 @@ pub struct Autopilot {
     offboard_yaw_sp_rad: Option<f64>,
     /// Position mode: the altitude held while the horizontal sticks move the vehicle.
     position_z_hold_m: Option<f64>,
+    /// Follow-me's target estimator and follow state (reset on entering AUTO.FOLLOW_TARGET).
+    follow: super::follow::FollowMe,
     /// The last airborne step drove the attitude law (the reference generator is stale).
     attitude_level: bool,
     /// The climb rate an attitude-level drive asks for (the land detector's descent intent).
@@ -185,6 +188,7 @@ impl Autopilot {
             rc_failsafe: RcLossFailsafe::new(),
             stick_state: AttitudeModeState::default(),
             position_z_hold_m: None,
+            follow: super::follow::FollowMe::new(&super::follow::FollowConfig::default()),
             offboard_yaw_sp_rad: None,
             attitude_level: false,
             attitude_climb_sp_mps: None,

@@ -1096,3 +1096,91 @@ fn position_mode_takes_off_on_the_climb_stick_holds_at_centre_and_flies_forward(
     fly_sticks(&mut s, 6.0, centred);
     assert!(s.view.vel_mps.norm() < 0.01);
 }
+
+/// A FOLLOW_TARGET report for a target `north_m` north of home at 0 m, moving north.
+fn follow_report(s: &Script, north_m: f64, speed_mps: f64) -> VehicleCommand {
+    let g = crate::frames::ned_to_geodetic(&s.ap.home(), Vector3::new(north_m, 0.0, 0.0));
+    VehicleCommand::FollowTarget(crate::autopilot::command::FollowTargetReport {
+        lat_deg: g.lat_deg,
+        lon_deg: g.lon_deg,
+        alt_amsl_m: g.alt_amsl_m,
+        vel_ned_mps: [speed_mps, 0.0, 0.0],
+    })
+}
+
+#[test]
+fn follow_me_flies_behind_a_target_moving_north_and_holds_when_it_is_lost() {
+    let mut s = Script::new();
+    // Selectable on the ground, but no mode to arm in.
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 4, sub: 8 }),
+        CommandResult::Accepted
+    );
+    assert_eq!(s.ap.mode(), FlightMode::FollowTarget);
+    assert_eq!(
+        s.cmd(VehicleCommand::ArmDisarm {
+            arm: true,
+            force: false
+        }),
+        CommandResult::Denied
+    );
+    s.params.set(Param::MisTakeoffAlt, 10.0).ok();
+    s.cmd(VehicleCommand::SetFlightMode(FlightMode::Hold));
+    s.cmd(VehicleCommand::ArmDisarm {
+        arm: true,
+        force: false,
+    });
+    s.cmd(VehicleCommand::Takeoff {
+        alt_m: None,
+        yaw_ned_rad: None,
+    });
+    s.run(15.0);
+    assert_eq!(s.ap.mode(), FlightMode::Hold);
+    // A report outside the mode is ignored.
+    let r = follow_report(&s, 50.0, 0.0);
+    s.cmd(r);
+    s.params.set(Param::FlwTgtHt, 12.0).ok();
+    assert_eq!(
+        s.cmd(VehicleCommand::SetMode { main: 4, sub: 8 }),
+        CommandResult::Accepted
+    );
+    assert!(s.ap.follow_state().estimate(s.view.time_us).is_none());
+    // Nothing to follow yet: it holds.
+    let here = s.view.pos_m;
+    s.run(3.0);
+    assert!((s.view.pos_m - here).norm() < 0.05, "{:?}", s.view.pos_m);
+    // The target walks north at 2 m/s from under the vehicle, reported at 1 Hz.
+    let start = s.view.pos_m.x;
+    let mut north = start;
+    for _ in 0..40 {
+        let r = follow_report(&s, north, 2.0);
+        s.cmd(r);
+        s.run(1.0);
+        north += 2.0;
+    }
+    // The last report was at `north - 2`, a second ago.
+    let target_now = north;
+    let behind = target_now - s.view.pos_m.x;
+    assert!((behind - 8.0).abs() < 1.0, "{behind:.2} m behind");
+    assert!(
+        s.view.pos_m.y.abs() < 0.5 && (s.view.pos_m.z - 12.0).abs() < 0.2,
+        "{:?}",
+        s.view.pos_m
+    );
+    assert!((s.view.vel_mps.x - 2.0).abs() < 0.2, "{:?}", s.view.vel_mps);
+    // Facing the target (north).
+    assert!(
+        s.ap.reference().yaw_rad.abs() < 0.05,
+        "{}",
+        s.ap.reference().yaw_rad
+    );
+    // The reports stop: 3 s of prediction, then it holds, still in the mode.
+    s.run(8.0);
+    let stop = s.view.pos_m;
+    s.run(5.0);
+    assert!((s.view.pos_m - stop).norm() < 0.05 && s.view.vel_mps.norm() < 0.05);
+    // Predicted on for 3 s after the last report (6 m), then held, 8 m behind that.
+    let last_seen = north - 2.0 + 6.0;
+    assert!((stop.x - (last_seen - 8.0)).abs() < 2.0, "{:?}", stop);
+    assert_eq!(s.ap.mode(), FlightMode::FollowTarget);
+}
