@@ -287,7 +287,11 @@ pub struct Failsafe {
 fn excepted(mode: FlightMode, bits: i32) -> bool {
     let bit = match mode {
         FlightMode::Mission => 0,
-        FlightMode::Hold | FlightMode::Takeoff | FlightMode::Land | FlightMode::Return => 1,
+        FlightMode::Hold
+        | FlightMode::Takeoff
+        | FlightMode::Land
+        | FlightMode::Return
+        | FlightMode::FollowTarget => 1,
         FlightMode::Offboard => 2,
         _ => return false,
     };
