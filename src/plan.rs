@@ -48,6 +48,8 @@ pub mod cmd {
     pub const CONDITION_YAW: u16 = 115;
     /// Jump to seq p1, p2 times.
     pub const DO_JUMP: u16 = 177;
+    /// Set actuators: p1..p4 actuators 1..4, x / y actuators 5 / 6 (value * 1e7), z set index.
+    pub const DO_SET_ACTUATOR: u16 = 187;
     /// Change speed: p1 speed type, p2 speed (m/s; -1 no change, -2 default).
     pub const DO_CHANGE_SPEED: u16 = 178;
     /// Camera trigger distance (surveys).

@@ -241,7 +241,7 @@ fn every_new_stream_decodes_and_carries_the_vehicle_state() {
     let MavMessage::ACTUATOR_OUTPUT_STATUS(ao) = requested(&mut link, &mut v, 375) else {
         panic!()
     };
-    assert_eq!(ao.active, 4);
+    assert_eq!(ao.active, 8);
     assert_eq!(ao.actuator[0].round() as u16, so.servo1_raw);
     assert_eq!(ao.actuator[4], 0.0);
 
@@ -266,6 +266,103 @@ fn disarmed_outputs_read_900_us_and_the_imu_feels_gravity() {
         panic!()
     };
     assert!((f64::from(imu.zacc) + 9.81).abs() < 0.5 && f64::from(imu.xacc).abs() < 0.5);
+}
+
+/// The ACK result of a raw COMMAND_LONG / COMMAND_INT datagram.
+fn ack_of(link: &mut Link, v: &mut Vehicle, bytes: &[u8]) -> MavResult {
+    let mut out = Outbox::new();
+    let t = v.time_us();
+    link.handle_datagram(bytes, t, v, &mut out);
+    decoded(&out)
+        .into_iter()
+        .find_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        })
+        .expect("an ACK")
+}
+
+#[test]
+fn do_set_actuator_drives_the_outputs_pwm_main_func_routes_to_it() {
+    let (mut v, mut link) = hovering(LinkKind::Gcs);
+    assert!(v.set_param(Param::PwmMainFunc5, 305.0).is_ok());
+    assert!(v.set_param(Param::PwmMainFunc6, 306.0).is_ok());
+    assert!(v.set_param(Param::PwmMainFunc7, 301.0).is_ok());
+    // Never set: the disarmed value.
+    let MavMessage::SERVO_OUTPUT_RAW(so) = requested(&mut link, &mut v, 36) else {
+        panic!()
+    };
+    assert_eq!(
+        [so.servo5_raw, so.servo6_raw, so.servo7_raw, so.servo8_raw],
+        [900, 900, 900, 0]
+    );
+
+    // COMMAND_INT: actuator 5 = 0.5 in x (scaled by 1e7), y unset: actuator 6 stays.
+    let int = datagram(&MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+        param1: f32::NAN,
+        param2: f32::NAN,
+        param3: f32::NAN,
+        param4: f32::NAN,
+        x: 5_000_000,
+        y: i32::MAX,
+        z: 0.0,
+        command: MavCmd::MAV_CMD_DO_SET_ACTUATOR,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_MISSION,
+        current: 0,
+        autocontinue: 0,
+    }));
+    assert_eq!(
+        ack_of(&mut link, &mut v, &int),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let MavMessage::ACTUATOR_OUTPUT_STATUS(ao) = requested(&mut link, &mut v, 375) else {
+        panic!()
+    };
+    assert_eq!(&ao.actuator[4..8], &[1750.0, 900.0, 900.0, 0.0]);
+
+    // COMMAND_LONG: actuator 1 = -1, actuator 6 = 0.2 (floats), actuator 5 NaN: unchanged.
+    let long = datagram(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: -1.0,
+        param2: f32::NAN,
+        param3: f32::NAN,
+        param4: f32::NAN,
+        param5: f32::NAN,
+        param6: 0.2,
+        param7: 0.0,
+        command: MavCmd::MAV_CMD_DO_SET_ACTUATOR,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    }));
+    assert_eq!(
+        ack_of(&mut link, &mut v, &long),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let MavMessage::SERVO_OUTPUT_RAW(so) = requested(&mut link, &mut v, 36) else {
+        panic!()
+    };
+    assert_eq!(
+        [so.servo5_raw, so.servo6_raw, so.servo7_raw],
+        [1750, 1600, 1000]
+    );
+    // The motors still fly on outputs 1..4.
+    assert!((1450..=1550).contains(&so.servo1_raw), "{so:?}");
+
+    // Set index 1 does not exist.
+    let bad = datagram(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 1.0,
+        param7: 1.0,
+        command: MavCmd::MAV_CMD_DO_SET_ACTUATOR,
+        target_system: 1,
+        target_component: 1,
+        ..COMMAND_LONG_DATA::default()
+    }));
+    assert_eq!(
+        ack_of(&mut link, &mut v, &bad),
+        MavResult::MAV_RESULT_DENIED
+    );
 }
 
 /// Frames of each id sent by `link` over `seconds` of vehicle time.

@@ -175,6 +175,10 @@ pub enum VehicleCommand {
     /// A HEARTBEAT from a ground station (MAV_TYPE_GCS): the data link is alive (COM_DL_LOSS_T).
     /// No ACK.
     GcsHeartbeat,
+    /// MAV_CMD_DO_ORBIT (34) (`super::orbit`).
+    Orbit(super::orbit::OrbitRequest),
+    /// MAV_CMD_DO_SET_ACTUATOR (187): actuator set values (`super::actuators`).
+    SetActuator(super::actuators::SetActuator),
 }
 
 /// The result of a command, mapped 1:1 onto MAV_RESULT by the link.

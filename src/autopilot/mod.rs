@@ -11,6 +11,7 @@
 //! MAVLink wire format (the link decodes MAVLink into [`VehicleCommand`]), and it never steps the
 //! simulation (the runner's vehicle does, with the [`DriveRequest`] it yields).
 
+pub mod actuators;
 pub mod command;
 pub mod commander;
 pub mod events;
@@ -24,6 +25,7 @@ pub mod mode;
 pub mod mode_state;
 pub mod nav_failsafe;
 pub mod offboard;
+pub mod orbit;
 pub mod params;
 pub mod rtl;
 

@@ -17,6 +17,8 @@ pub const PX4_MAIN_STABILIZED: u8 = 7;
 pub const PX4_MAIN_AUTO: u8 = 4;
 /// PX4 main mode OFFBOARD.
 pub const PX4_MAIN_OFFBOARD: u8 = 6;
+/// POSCTL sub-mode ORBIT.
+pub const PX4_POSCTL_ORBIT: u8 = 1;
 /// AUTO sub-modes.
 pub const PX4_AUTO_TAKEOFF: u8 = 2;
 /// AUTO.LOITER (Hold).
@@ -54,6 +56,8 @@ pub enum FlightMode {
     Mission,
     /// OFFBOARD: follow SET_POSITION_TARGET_* setpoints.
     Offboard,
+    /// POSCTL.ORBIT: circle a point (MAV_CMD_DO_ORBIT, `super::orbit`).
+    Orbit,
 }
 
 impl FlightMode {
@@ -71,6 +75,7 @@ impl FlightMode {
             FlightMode::Return => (PX4_MAIN_AUTO, PX4_AUTO_RTL),
             FlightMode::Mission => (PX4_MAIN_AUTO, PX4_AUTO_MISSION),
             FlightMode::Offboard => (PX4_MAIN_OFFBOARD, 0),
+            FlightMode::Orbit => (PX4_MAIN_POSCTL, PX4_POSCTL_ORBIT),
         }
     }
 
@@ -81,7 +86,7 @@ impl FlightMode {
     }
 
     /// From PX4 `(main, sub)`; `None` for modes this vehicle does not have (manual modes, ...).
-    /// POSCTL sub-modes other than 0 (orbit, slow) are refused.
+    /// POSCTL sub-modes other than 0 and 1 (orbit) are refused.
     pub fn from_px4(main: u8, sub: u8) -> Option<Self> {
         match (main, sub) {
             (PX4_MAIN_POSCTL, 0) => Some(FlightMode::Position),
@@ -95,6 +100,7 @@ impl FlightMode {
             (PX4_MAIN_AUTO, PX4_AUTO_RTL) => Some(FlightMode::Return),
             (PX4_MAIN_AUTO, PX4_AUTO_MISSION) => Some(FlightMode::Mission),
             (PX4_MAIN_OFFBOARD, _) => Some(FlightMode::Offboard),
+            (PX4_MAIN_POSCTL, PX4_POSCTL_ORBIT) => Some(FlightMode::Orbit),
             _ => None,
         }
     }
@@ -106,8 +112,8 @@ impl FlightMode {
         match (main, sub) {
             // RATTITUDE (older PX4).
             (8, _) => "Mode denied: this PX4 mode is not implemented here",
-            // POSCTL.ORBIT / SLOW; AUTO.READY, FOLLOW_TARGET, PRECLAND, VTOL_TAKEOFF; TERMINATION.
-            (PX4_MAIN_POSCTL, 1 | 2) | (PX4_MAIN_AUTO, 1 | 8 | 9 | 10) | (10, _) => {
+            // POSCTL.SLOW; AUTO.READY, FOLLOW_TARGET, PRECLAND, VTOL_TAKEOFF; TERMINATION.
+            (PX4_MAIN_POSCTL, 2) | (PX4_MAIN_AUTO, 1 | 8 | 9 | 10) | (10, _) => {
                 "Mode denied: this PX4 mode is not implemented here"
             }
             _ => "Mode denied: not a PX4 mode (custom_mode main << 16 | sub << 24)",
@@ -149,6 +155,7 @@ impl FlightMode {
             FlightMode::Return => "Return",
             FlightMode::Mission => "Mission",
             FlightMode::Offboard => "Offboard",
+            FlightMode::Orbit => "Orbit",
         }
     }
 }
@@ -183,6 +190,7 @@ mod tests {
         assert_eq!(FlightMode::Stabilized.custom_mode(), 0x0007_0000);
         assert_eq!(FlightMode::Manual.custom_mode(), 0x0001_0000);
         assert_eq!(FlightMode::Acro.custom_mode(), 0x0005_0000);
+        assert_eq!(FlightMode::Orbit.custom_mode(), 0x0103_0000);
     }
 
     #[test]
@@ -199,6 +207,7 @@ mod tests {
             FlightMode::Stabilized,
             FlightMode::Manual,
             FlightMode::Acro,
+            FlightMode::Orbit,
         ] {
             assert_eq!(FlightMode::from_custom_mode(m.custom_mode()), Some(m));
             let (a, b) = m.px4_modes();

@@ -86,6 +86,8 @@ pub enum ModeState {
     Mission(MissionModeState),
     /// OFFBOARD (the setpoint stream itself outlives the mode: [`super::offboard`]).
     Offboard,
+    /// POSCTL.ORBIT: the orbit and its phase ([`super::orbit`]).
+    Orbit(super::orbit::Orbit),
 }
 
 impl ModeState {
@@ -131,6 +133,7 @@ impl ModeState {
             ModeState::Return(_) => FlightMode::Return,
             ModeState::Mission(_) => FlightMode::Mission,
             ModeState::Offboard => FlightMode::Offboard,
+            ModeState::Orbit(_) => FlightMode::Orbit,
         }
     }
 
@@ -236,6 +239,14 @@ impl ActiveMode {
     pub fn return_mut(&mut self) -> Option<&mut ReturnState> {
         match &mut self.state {
             ModeState::Return(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// Orbit's data, in Orbit.
+    pub fn orbit_mut(&mut self) -> Option<&mut super::orbit::Orbit> {
+        match &mut self.state {
+            ModeState::Orbit(o) => Some(o),
             _ => None,
         }
     }

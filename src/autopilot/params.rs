@@ -383,6 +383,7 @@ param_table! {
     MpcYawExpo => "MPC_YAW_EXPO", Real, 0.6, 0.0, 1.0, "", false, "Expo of the yaw stick in Position and Altitude";
     MpcThrMax => "MPC_THR_MAX", Real, 1.0, 0.0, 1.0, "norm", false, "Largest collective thrust (full throttle in Stabilized and Acro)";
     McYawrateMax => "MC_YAWRATE_MAX", Real, 60.0, 5.0, 1800.0, "deg/s", false, "Largest heading rate of the attitude-level modes (offboard attitude, Altitude, Stabilized): PX4's default is 200; the att-smc law tumbles above about 100 deg/s with 15 deg of roll (measured), so 60 here";
+    McOrbitRadMax => "MC_ORBIT_RAD_MAX", Real, 1000.0, 1.0, 10000.0, "m", false, "Largest orbit radius (MAV_CMD_DO_ORBIT's radius is clamped to 1 m .. this)";
     McAcroExpo => "MC_ACRO_EXPO", Real, 0.69, 0.0, 1.0, "", false, "Acro: expo of the roll and pitch sticks";
     McAcroExpoY => "MC_ACRO_EXPO_Y", Real, 0.69, 0.0, 1.0, "", false, "Acro: expo of the yaw stick";
     ManDeadzone => "MAN_DEADZONE", Real, 0.1, 0.0, 1.0, "", false, "Stick deadzone in Altitude and Position (PX4 1.15 and later; this vehicle acts on MPC_HOLD_DZ)", stored_only = true;
@@ -406,14 +407,14 @@ param_table! {
     SensEnGpssim => "SENS_EN_GPSSIM", Int, 1, 0, 1, "", false, "Simulated GPS on", reboot_required = true, stored_only = true;
     SensEnBarosim => "SENS_EN_BAROSIM", Int, 1, 0, 1, "", false, "Simulated barometer on", reboot_required = true, stored_only = true;
     SensEnMagsim => "SENS_EN_MAGSIM", Int, 1, 0, 1, "", false, "Simulated magnetometer on", reboot_required = true, stored_only = true;
-    PwmMainFunc1 => "PWM_MAIN_FUNC1", Int, 101, 0, 2000, "", false, "Output 1 function (101..112 motor 1..12, 201..208 servo 1..8, 301..306 actuator set 1..6)", stored_only = true;
-    PwmMainFunc2 => "PWM_MAIN_FUNC2", Int, 102, 0, 2000, "", false, "Output 2 function", stored_only = true;
-    PwmMainFunc3 => "PWM_MAIN_FUNC3", Int, 103, 0, 2000, "", false, "Output 3 function", stored_only = true;
-    PwmMainFunc4 => "PWM_MAIN_FUNC4", Int, 104, 0, 2000, "", false, "Output 4 function", stored_only = true;
-    PwmMainFunc5 => "PWM_MAIN_FUNC5", Int, 0, 0, 2000, "", false, "Output 5 function (0: disabled)", stored_only = true;
-    PwmMainFunc6 => "PWM_MAIN_FUNC6", Int, 0, 0, 2000, "", false, "Output 6 function", stored_only = true;
-    PwmMainFunc7 => "PWM_MAIN_FUNC7", Int, 0, 0, 2000, "", false, "Output 7 function", stored_only = true;
-    PwmMainFunc8 => "PWM_MAIN_FUNC8", Int, 0, 0, 2000, "", false, "Output 8 function", stored_only = true;
+    PwmMainFunc1 => "PWM_MAIN_FUNC1", Int, 101, 0, 2000, "", false, "Output 1 function (0 disabled, 1 constant min, 2 constant max, 101..104 motor 1..4, 301..306 actuator set 1..6; others read 900 us)";
+    PwmMainFunc2 => "PWM_MAIN_FUNC2", Int, 102, 0, 2000, "", false, "Output 2 function";
+    PwmMainFunc3 => "PWM_MAIN_FUNC3", Int, 103, 0, 2000, "", false, "Output 3 function";
+    PwmMainFunc4 => "PWM_MAIN_FUNC4", Int, 104, 0, 2000, "", false, "Output 4 function";
+    PwmMainFunc5 => "PWM_MAIN_FUNC5", Int, 0, 0, 2000, "", false, "Output 5 function (0: disabled)";
+    PwmMainFunc6 => "PWM_MAIN_FUNC6", Int, 0, 0, 2000, "", false, "Output 6 function";
+    PwmMainFunc7 => "PWM_MAIN_FUNC7", Int, 0, 0, 2000, "", false, "Output 7 function";
+    PwmMainFunc8 => "PWM_MAIN_FUNC8", Int, 0, 0, 2000, "", false, "Output 8 function";
     CaFailureMode => "CA_FAILURE_MODE", Int, 0, 0, 1, "", false, "Control allocation on a motor failure: 0 ignore, 1 remove the failed motor", stored_only = true;
     SihTMax => "SIH_T_MAX", Real, 5.0, 0.0, 100.0, "N", false, "PX4 SIH's thrust per rotor (this plant's rotors are in the scenario)", stored_only = true;
 }

@@ -65,6 +65,8 @@ mod cmd {
     pub const SET_MESSAGE_INTERVAL: u16 = 511;
     pub const REQUEST_MESSAGE: u16 = 512;
     pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+    pub const DO_SET_ACTUATOR: u16 = 187;
+    pub const DO_ORBIT: u16 = 34;
 }
 
 /// What the link needs from the vehicle.
@@ -147,7 +149,7 @@ fn mission_updates(
             ExecEvent::Skipped { seq, command } => {
                 out.push(mission::skipped_statustext(seq, command))
             }
-            ExecEvent::CurrentChanged(_) | ExecEvent::Completed(_) => {}
+            ExecEvent::CurrentChanged(_) | ExecEvent::Completed(_) | ExecEvent::SetActuator(_) => {}
         }
     }
     let (seq, state, in_mission) = api.mission_progress();
@@ -1214,6 +1216,37 @@ fn decode_command(c: &RawCommand) -> CommandKind {
                 kind,
                 speed_mps: finite(p[1]),
             })
+        }
+        cmd::DO_ORBIT => {
+            // x / y: PX4 reads a COMMAND_INT's as 1e7 degrees; INT32_MAX, 0 and anything out of
+            // range (MAVSDK sends NaN * 1e7 cast to int32) are "not given". z is AMSL in either
+            // message, whatever the COMMAND_INT frame (as PX4).
+            let (lat, lon) = if c.is_int {
+                (
+                    int_deg(c.x).filter(|v| v.abs() <= 90.0),
+                    int_deg(c.y).filter(|v| v.abs() <= 180.0),
+                )
+            } else {
+                (finite(p[4]), finite(p[5]))
+            };
+            CommandKind::Vehicle(VehicleCommand::Orbit(
+                crate::autopilot::orbit::OrbitRequest {
+                    radius_m: finite(p[0]),
+                    speed_mps: finite(p[1]),
+                    yaw_behaviour: finite(p[2]),
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_amsl_m: finite(p[6]),
+                },
+            ))
+        }
+        cmd::DO_SET_ACTUATOR => {
+            use crate::autopilot::actuators::SetActuator;
+            CommandKind::Vehicle(VehicleCommand::SetActuator(if c.is_int {
+                SetActuator::from_int([p[0], p[1], p[2], p[3]], c.x, c.y, p[6])
+            } else {
+                SetActuator::from_long(p)
+            }))
         }
         cmd::INJECT_FAILURE => {
             let u = |v: f32| finite(v).unwrap_or(0.0).clamp(0.0, 65535.0) as u16;

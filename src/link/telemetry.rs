@@ -58,6 +58,7 @@ pub mod id {
     pub const SYSTEM_TIME: u32 = 2;
     pub const COMPONENT_INFORMATION: u32 = 395;
     pub const COMPONENT_METADATA: u32 = 397;
+    pub const ORBIT_EXECUTION_STATUS: u32 = 360;
 }
 
 /// Messages sent only when asked for with REQUEST_MESSAGE (or a legacy request command), never
@@ -179,6 +180,12 @@ pub struct VehicleStatus {
     pub sensor_unhealthy: [bool; 5],
     /// Manual control as RC (RC_CHANNELS).
     pub rc: RcStatus,
+    /// Output functions PWM_MAIN_FUNC1..8 (`crate::autopilot::actuators`).
+    pub output_functions: [i32; crate::autopilot::actuators::OUTPUTS],
+    /// DO_SET_ACTUATOR's actuator set.
+    pub actuator_set: crate::autopilot::actuators::ActuatorSet,
+    /// The orbit flown, in Orbit (ORBIT_EXECUTION_STATUS).
+    pub orbit: Option<crate::autopilot::orbit::OrbitStatus>,
 }
 
 /// Manual control (MANUAL_CONTROL taken as RC) for RC_CHANNELS.
@@ -272,6 +279,9 @@ impl Default for VehicleStatus {
             nav_known: false,
             sensor_unhealthy: [false; 5],
             rc: RcStatus::default(),
+            output_functions: crate::autopilot::actuators::SITL_FUNCTIONS,
+            actuator_set: crate::autopilot::actuators::ActuatorSet::default(),
+            orbit: None,
         }
     }
 }
@@ -367,6 +377,8 @@ impl Scheduler {
             (id::POSITION_TARGET_LOCAL_NED, 50.0, 10.0),
             (id::SERVO_OUTPUT_RAW, 50.0, 10.0),
             (id::ACTUATOR_OUTPUT_STATUS, 0.0, 0.0),
+            // Sent only in Orbit (PX4 streams it at 5 Hz on both profiles).
+            (id::ORBIT_EXECUTION_STATUS, 5.0, 5.0),
             (id::ESTIMATOR_STATUS, 0.5, 1.0),
             // PX4's Normal and Onboard tables: 5 Hz.
             (id::RC_CHANNELS, 5.0, 5.0),
@@ -488,6 +500,11 @@ pub fn build(msg_id: u32, st: &VehicleStatus, each: &mut dyn FnMut(&MavMessage))
         id::POSITION_TARGET_LOCAL_NED => each(&position_target_local_ned(st)),
         id::SERVO_OUTPUT_RAW => each(&servo_output_raw(st)),
         id::ACTUATOR_OUTPUT_STATUS => each(&actuator_output_status(st)),
+        id::ORBIT_EXECUTION_STATUS => {
+            if let Some(o) = &st.orbit {
+                each(&orbit_execution_status(st.time_us, o));
+            }
+        }
         id::ESTIMATOR_STATUS => each(&estimator_status(st)),
         id::PROTOCOL_VERSION => each(&protocol_version()),
         id::SYSTEM_TIME => each(&system_time(st)),
@@ -1128,19 +1145,30 @@ fn motor_pwm_us(st: &VehicleStatus) -> [f64; 4] {
     })
 }
 
-/// SERVO_OUTPUT_RAW (36): rotors 1..4 (front, right, rear, left) on outputs 1..4.
+/// The PWM outputs 1..8 (us): each shows what its PWM_MAIN_FUNCn routes to it (SITL: rotors 1..4
+/// (front, right, rear, left) on outputs 1..4, 5..8 disabled).
+fn outputs_us(st: &VehicleStatus) -> [f64; crate::autopilot::actuators::OUTPUTS] {
+    crate::autopilot::actuators::outputs_us(
+        &st.output_functions,
+        &motor_pwm_us(st),
+        st.armed,
+        &st.actuator_set,
+    )
+}
+
+/// SERVO_OUTPUT_RAW (36): outputs 1..8.
 fn servo_output_raw(st: &VehicleStatus) -> MavMessage {
-    let pwm = motor_pwm_us(st).map(|u| u.round() as u16);
+    let pwm = outputs_us(st).map(|u| u.round().clamp(0.0, 65535.0) as u16);
     MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
         time_usec: st.time_us as u32,
         servo1_raw: pwm[0],
         servo2_raw: pwm[1],
         servo3_raw: pwm[2],
         servo4_raw: pwm[3],
-        servo5_raw: 0,
-        servo6_raw: 0,
-        servo7_raw: 0,
-        servo8_raw: 0,
+        servo5_raw: pwm[4],
+        servo6_raw: pwm[5],
+        servo7_raw: pwm[6],
+        servo8_raw: pwm[7],
         port: 0,
         servo9_raw: 0,
         servo10_raw: 0,
@@ -1153,16 +1181,30 @@ fn servo_output_raw(st: &VehicleStatus) -> MavMessage {
     })
 }
 
-/// ACTUATOR_OUTPUT_STATUS (375): the same outputs; `active` is their count, as PX4 sends it.
+/// ACTUATOR_OUTPUT_STATUS (375): the same outputs; `active` is their count (PWM_MAIN_FUNC1..8),
+/// as PX4 sends the count of its outputs (MAVSDK lists that many).
 fn actuator_output_status(st: &VehicleStatus) -> MavMessage {
     let mut actuator = [0.0f32; 32];
-    for (a, u) in actuator.iter_mut().zip(motor_pwm_us(st)) {
+    for (a, u) in actuator.iter_mut().zip(outputs_us(st)) {
         *a = u as f32;
     }
     MavMessage::ACTUATOR_OUTPUT_STATUS(ACTUATOR_OUTPUT_STATUS_DATA {
         time_usec: st.time_us,
-        active: 4,
+        active: crate::autopilot::actuators::OUTPUTS as u32,
         actuator,
+    })
+}
+
+/// ORBIT_EXECUTION_STATUS (360): signed radius, centre as latitude / longitude 1e7 and the
+/// altitude AMSL, frame MAV_FRAME_GLOBAL, as PX4 fills it.
+fn orbit_execution_status(time_us: u64, o: &crate::autopilot::orbit::OrbitStatus) -> MavMessage {
+    MavMessage::ORBIT_EXECUTION_STATUS(ORBIT_EXECUTION_STATUS_DATA {
+        time_usec: time_us,
+        radius: o.radius_m as f32,
+        x: (o.lat_deg * 1e7).round() as i32,
+        y: (o.lon_deg * 1e7).round() as i32,
+        z: o.alt_amsl_m as f32,
+        frame: MavFrame::MAV_FRAME_GLOBAL,
     })
 }
 

@@ -163,8 +163,8 @@ fn arm_is_acked_to_the_sender_for_every_accepted_target_and_duplicates_are_idemp
 fn unknown_commands_and_request_messages_are_unsupported_at_once() {
     let mut v = TestVehicle::new();
     let mut link = Link::new(LinkKind::Gcs, 1);
-    // MAV_CMD_DO_ORBIT is known to the dialect but not implemented.
-    let m = command_long(MavCmd::MAV_CMD_DO_ORBIT, [0.0; 7], (1, 1));
+    // MAV_CMD_DO_GRIPPER is known to the dialect but not implemented.
+    let m = command_long(MavCmd::MAV_CMD_DO_GRIPPER, [0.0; 7], (1, 1));
     let a = acks(&exchange(&mut link, &mut v, &m, MavlinkVersion::V2));
     assert_eq!(a[0].result, MavResult::MAV_RESULT_UNSUPPORTED);
     // REQUEST_MESSAGE for OBSTACLE_DISTANCE (330): unsupported; 148: ACK + AUTOPILOT_VERSION.

@@ -435,6 +435,10 @@ impl Vehicle {
                 !(s.sensors.failures.healthy(unit) && self.nav.sensor_fresh(unit, s.time_us));
         }
         s.rotor_speeds_radps = self.sim.rotor_speeds_radps();
+        s.output_functions =
+            crate::autopilot::actuators::OUTPUT_FUNCTION_PARAMS.map(|p| self.params.i(p));
+        s.actuator_set = *self.autopilot.actuator_set();
+        s.orbit = self.autopilot.orbit_status();
         s.rc = RcStatus {
             present: self.autopilot.manual_control_present(),
             sticks: self.autopilot.manual_sticks().map(|(k, _)| RcSticks {

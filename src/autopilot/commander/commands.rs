@@ -12,8 +12,17 @@ use crate::autopilot::command::{
 use crate::autopilot::events::{AutopilotEvent, Severity};
 use crate::autopilot::mode::FlightMode;
 use crate::autopilot::mode_state::{Entry, ModeState, StickMode};
+use crate::autopilot::orbit::{Here, Orbit, OrbitGoal, OrbitLimits, OrbitRequest};
 use crate::autopilot::params::{Param, ParamTable};
 use crate::frames::{self, Geodetic};
+
+/// The limits an orbit plans with (MC_ORBIT_RAD_MAX, NAV_MC_ALT_RAD).
+fn orbit_limits(params: &ParamTable) -> OrbitLimits {
+    OrbitLimits {
+        radius_max_m: params.f(Param::McOrbitRadMax),
+        alt_tolerance_m: params.f(Param::NavMcAltRad),
+    }
+}
 
 impl Autopilot {
     /// Apply a command at time `view.time_us`.
@@ -33,6 +42,7 @@ impl Autopilot {
                 | VehicleCommand::SetFlightMode(_)
                 | VehicleCommand::Reposition { .. }
                 | VehicleCommand::MissionStart { .. }
+                | VehicleCommand::Orbit(_)
         ) {
             // A mode the user asks for (accepted or not, PX4 treats the request as a takeover).
             self.user_took_over();
@@ -90,6 +100,11 @@ impl Autopilot {
                 }
             }
             VehicleCommand::ManualControl(sticks) => self.manual_input(sticks, params),
+            VehicleCommand::Orbit(req) => self.orbit(&req, params),
+            VehicleCommand::SetActuator(c) => match self.actuators.apply(&c) {
+                Ok(()) => CommandOutcome::ACCEPTED,
+                Err(why) => CommandOutcome::denied(why),
+            },
             VehicleCommand::OffboardAttitude(sp) => self.offboard_attitude(sp),
             VehicleCommand::MissionStart { first_item } => {
                 if let Some(first) = first_item
@@ -224,6 +239,21 @@ impl Autopilot {
                 ModeState::Hold
             }
             FlightMode::Land => ModeState::Land,
+            FlightMode::Orbit => {
+                // Entered by a mode change alone: PX4's defaults (1 m, 1 m/s) about here.
+                if !self.airborne() {
+                    return CommandOutcome::rejected("Orbit rejected: not flying");
+                }
+                if mode == self.mode() {
+                    return CommandOutcome::ACCEPTED;
+                }
+                ModeState::Orbit(Orbit::plan(
+                    None,
+                    &OrbitGoal::default(),
+                    &self.orbit_here(),
+                    &orbit_limits(params),
+                ))
+            }
         };
         if mode == self.mode() && mode != FlightMode::Return {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
@@ -309,6 +339,74 @@ impl Autopilot {
         if let Some(y) = yaw_ned_rad {
             self.refgen.set_yaw_target(frames::yaw_ned_to_paper(y));
         }
+        CommandOutcome::ACCEPTED
+    }
+
+    /// Where an orbit starts from: the reference's braking point (where the vehicle can stop)
+    /// and heading.
+    fn orbit_here(&self) -> Here {
+        Here {
+            pos_m: self.refgen.braking_point(),
+            yaw_rad: self.view.yaw_rad,
+        }
+    }
+
+    /// MAV_CMD_DO_ORBIT: enter Orbit (or change the orbit flown). Not given values keep the
+    /// current orbit's, else the vehicle's position and altitude (`autopilot::orbit`).
+    pub(super) fn orbit(&mut self, req: &OrbitRequest, params: &ParamTable) -> CommandOutcome {
+        if !self.airborne() {
+            return CommandOutcome::rejected("Orbit rejected: not flying");
+        }
+        let centre_m = match (req.lat_deg, req.lon_deg) {
+            (Some(lat_deg), Some(lon_deg)) => {
+                let ned = frames::geodetic_to_ned(
+                    &self.home,
+                    &Geodetic {
+                        lat_deg,
+                        lon_deg,
+                        alt_amsl_m: self.home.alt_amsl_m,
+                    },
+                );
+                let c = frames::ned_to_nwu(ned).xy();
+                if !c.iter().all(|v| v.is_finite()) || c.norm() > MAX_RANGE_M {
+                    return CommandOutcome::denied("Orbit denied: centre out of range");
+                }
+                Some(c)
+            }
+            _ => None,
+        };
+        let height_m = req.alt_amsl_m.map(|a| a - self.home.alt_amsl_m);
+        if let Some(h) = height_m {
+            if h > MAX_HEIGHT_ABOVE_HOME_M {
+                return CommandOutcome::denied("Orbit denied: altitude over 500 m above home");
+            }
+            if h < 0.0 {
+                return CommandOutcome::denied("Orbit denied: altitude below home (the ground)");
+            }
+        }
+        let goal = OrbitGoal {
+            radius_m: req.radius_m,
+            speed_mps: req.speed_mps,
+            yaw_behaviour: req.yaw_behaviour,
+            centre_m,
+            height_m,
+        };
+        let current = match self.mode.state() {
+            ModeState::Orbit(o) => Some(*o),
+            _ => None,
+        };
+        let orbit = Orbit::plan(
+            current.as_ref(),
+            &goal,
+            &self.orbit_here(),
+            &orbit_limits(params),
+        );
+        let centre = Vector3::new(orbit.centre_m.x, orbit.centre_m.y, orbit.height_m);
+        if !self.fence_allows(centre, params) {
+            return CommandOutcome::denied("Orbit denied: centre outside the geofence");
+        }
+        self.rc_failsafe.user_takeover();
+        self.change_mode(ModeState::Orbit(orbit), Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
 

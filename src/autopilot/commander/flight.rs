@@ -31,7 +31,7 @@ impl Autopilot {
                 self.refgen.brake()
             }
             ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
-            ModeState::Mission(_) | ModeState::Land => {}
+            ModeState::Mission(_) | ModeState::Land | ModeState::Orbit(_) => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
                 self.refgen
@@ -67,6 +67,15 @@ impl Autopilot {
                 up_max,
             ),
             ModeState::Takeoff(_) => (auto_xy, params.f(Param::MpcTkoSpeed).min(up_max)),
+            // The approach at cruise speed; circling, room for the orbit's speed and its radial
+            // correction.
+            ModeState::Orbit(o) => match o.phase {
+                crate::autopilot::orbit::Phase::Approach { .. } => (auto_xy, up_max),
+                crate::autopilot::orbit::Phase::Circling => (
+                    (o.speed_mps + 1.0).max(auto_xy).min(vmax.max(o.speed_mps)),
+                    up_max,
+                ),
+            },
             _ => (
                 auto_xy,
                 self.climb_override_mps.unwrap_or(up_max).min(up_max),
@@ -219,6 +228,7 @@ impl Autopilot {
             }
             ModeState::Position => self.step_position_sticks(params),
             ModeState::Stick(m) => attitude = Some(self.stick_target(m, view, params, dt_s)),
+            ModeState::Orbit(_) => self.step_orbit(),
             ModeState::Hold => {}
         }
         // One land detector for every mode.
@@ -253,6 +263,11 @@ impl Autopilot {
             m.setpoint = setpoint;
         }
         for e in self.mission.take_events() {
+            if let ExecEvent::SetActuator(c) = e
+                && let Err(why) = self.actuators.apply(&c)
+            {
+                self.say(Severity::Warning, why);
+            }
             if let ExecEvent::Completed(end) = e {
                 self.say(Severity::Info, "Mission complete");
                 if end == EndAction::Hold {
@@ -260,6 +275,27 @@ impl Autopilot {
                 }
             }
             self.events.push(AutopilotEvent::Mission(e));
+        }
+    }
+
+    /// Orbit: the orbit's setpoint for the reference generator, from the reference's position.
+    fn step_orbit(&mut self) {
+        let pos = self.refgen.current().pos_m;
+        let yaw_target = self.refgen.yaw_target();
+        let Some(o) = self.mode.orbit_mut() else {
+            return;
+        };
+        let (sp, yaw) = o.step(pos, yaw_target);
+        match sp {
+            crate::autopilot::orbit::OrbitSetpoint::Position(p) => {
+                self.refgen.set_position_target(p)
+            }
+            crate::autopilot::orbit::OrbitSetpoint::Velocity(v) => {
+                self.refgen.set_velocity_target(v)
+            }
+        }
+        if let Some(y) = yaw {
+            self.refgen.set_yaw_target(y);
         }
     }
 

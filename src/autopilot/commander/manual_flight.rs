@@ -86,9 +86,11 @@ impl Autopilot {
         match self.mode() {
             FlightMode::Mission => ModeClass::Mission,
             FlightMode::Offboard => ModeClass::Offboard,
-            FlightMode::Hold | FlightMode::Takeoff | FlightMode::Land | FlightMode::Return => {
-                ModeClass::Auto
-            }
+            FlightMode::Hold
+            | FlightMode::Takeoff
+            | FlightMode::Land
+            | FlightMode::Return
+            | FlightMode::Orbit => ModeClass::Auto,
             _ => ModeClass::Manual,
         }
     }

@@ -33,6 +33,8 @@ mod commands;
 mod flight;
 mod manual_flight;
 mod nav;
+#[cfg(test)]
+mod orbit_tests;
 mod return_flight;
 mod safety;
 #[cfg(test)]
@@ -153,6 +155,8 @@ pub struct Autopilot {
     attitude_level: bool,
     /// The climb rate an attitude-level drive asks for (the land detector's descent intent).
     attitude_climb_sp_mps: Option<f64>,
+    /// DO_SET_ACTUATOR's actuator set (commands and mission items).
+    actuators: super::actuators::ActuatorSet,
 }
 
 impl Autopilot {
@@ -188,7 +192,30 @@ impl Autopilot {
             offboard_yaw_sp_rad: None,
             attitude_level: false,
             attitude_climb_sp_mps: None,
+            actuators: super::actuators::ActuatorSet::default(),
         }
+    }
+
+    /// The orbit flown, in Orbit, as ORBIT_EXECUTION_STATUS reports it (centre geodetic).
+    pub fn orbit_status(&self) -> Option<super::orbit::OrbitStatus> {
+        let ModeState::Orbit(o) = self.mode.state() else {
+            return None;
+        };
+        let centre = frames::ned_to_geodetic(
+            &self.home,
+            frames::nwu_to_ned(Vector3::new(o.centre_m.x, o.centre_m.y, o.height_m)),
+        );
+        Some(super::orbit::OrbitStatus {
+            radius_m: o.signed_radius_m(),
+            lat_deg: centre.lat_deg,
+            lon_deg: centre.lon_deg,
+            alt_amsl_m: centre.alt_amsl_m,
+        })
+    }
+
+    /// The actuator set DO_SET_ACTUATOR drives (the outputs routed to it by PWM_MAIN_FUNCn).
+    pub fn actuator_set(&self) -> &super::actuators::ActuatorSet {
+        &self.actuators
     }
 
     /// Home (the local origin).

@@ -184,6 +184,12 @@ impl Autopilot {
 
     /// Every failsafe cleared: back to the mode the user had (a mission resumes where it was).
     fn restore_mode(&mut self, mode: FlightMode, params: &ParamTable) {
+        // PX4 downgrades Orbit to Hold as the user's mode when a failsafe engages.
+        let mode = if mode == FlightMode::Orbit {
+            FlightMode::Hold
+        } else {
+            mode
+        };
         if !self.airborne() || self.mode() == mode {
             return;
         }

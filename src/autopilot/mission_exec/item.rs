@@ -164,6 +164,9 @@ pub enum MissionCommand {
         /// p2 (NaN, negative: 0).
         repeat: u32,
     },
+    /// DO_SET_ACTUATOR (187): actuators 1..4 in p1..p4, 5 and 6 in x / y scaled by 1e7 (as in
+    /// COMMAND_INT), the set index in z.
+    SetActuator(crate::autopilot::actuators::SetActuator),
     /// Anything else, verbatim: skipped with an `ExecEvent::Skipped`.
     Other(MissionItem),
 }
@@ -273,6 +276,9 @@ pub fn parse(item: &MissionItem) -> PlannedItem {
                 0
             },
         },
+        cmd::DO_SET_ACTUATOR => MissionCommand::SetActuator(
+            crate::autopilot::actuators::SetActuator::from_int(item.params, item.x, item.y, item.z),
+        ),
         _ => MissionCommand::Other(*item),
     };
     PlannedItem {

@@ -30,6 +30,8 @@
 //!   day, is skipped).
 //! - `DO_CHANGE_SPEED`: p2 > 0 sets the horizontal speed of the following legs (clamped to
 //!   [`ExecConfig::max_speed_mps`]); -2 restores the default; -1 no change.
+//! - `DO_SET_ACTUATOR`: done at once, handed to the autopilot as [`ExecEvent::SetActuator`]
+//!   (p1..p4, x / y scaled by 1e7, z the set: `crate::autopilot::actuators`).
 //! - `DO_JUMP`: jump to seq p1 while its counter is below p2, then continue.
 //! - `CONDITION_YAW`: hold position and turn to p1 deg (p4 = 1: relative; p3 = -1 turns the
 //!   relative angle counter-clockwise); reached within [`ExecConfig::yaw_acceptance_rad`].
@@ -189,6 +191,8 @@ pub enum ExecEvent {
     },
     /// The mission finished.
     Completed(EndAction),
+    /// A DO_SET_ACTUATOR item was done: the autopilot applies it.
+    SetActuator(crate::autopilot::actuators::SetActuator),
 }
 
 /// Phase of the active navigation item.
@@ -618,6 +622,10 @@ impl MissionExecutor {
             C::Delay { delay_s } => self.delay(delay_s, now_us, vehicle),
             C::ConditionYaw { heading } => self.condition_yaw(heading, vehicle),
             C::ChangeSpeed(change) => self.change_speed(change),
+            C::SetActuator(c) => {
+                self.events.push(ExecEvent::SetActuator(c));
+                Start::Done
+            }
             C::Jump { target_seq, repeat } => self.jump(seq, target_seq, repeat),
             C::Other(_) => Start::Skip,
         };
@@ -944,7 +952,7 @@ impl MissionExecutor {
             .skip(usize::from(a.seq) + 1)
             .take(MAX_INSTANT_STEPS)
             .find_map(|item| match item.command {
-                C::ChangeSpeed(_) | C::Other(_) => None,
+                C::ChangeSpeed(_) | C::SetActuator(_) | C::Other(_) => None,
                 C::Waypoint { position, .. }
                 | C::PlainWaypoint { position }
                 | C::LoiterTime { position, .. }

@@ -505,3 +505,52 @@ fn empty_mission_cannot_start() {
         landed: true
     }));
 }
+
+#[test]
+fn set_actuator_items_are_handed_on_when_reached_with_x_scaled_by_1e7() {
+    use crate::autopilot::actuators::{INT_UNSET, SetActuator};
+    let set = MissionItem {
+        x: 5_000_000,
+        y: INT_UNSET,
+        ..misc(cmd::DO_SET_ACTUATOR, [NAN; 4])
+    };
+    let items = vec![
+        at(cmd::NAV_WAYPOINT, 5.0, 0.0, 10.0, [0.0; 4]),
+        set,
+        at(cmd::NAV_WAYPOINT, 0.0, 0.0, 10.0, [0.0; 4]),
+    ];
+    let mut ex = loaded(&items);
+    let v = airborne(Vector3::new(0.0, 0.0, -10.0));
+    ex.start(&v);
+    ex.update(0, &v).unwrap();
+    let is_set = |e: &ExecEvent| matches!(e, ExecEvent::SetActuator(_));
+    assert!(
+        !ex.take_events().iter().any(is_set),
+        "not before the waypoint"
+    );
+    let there = airborne(Vector3::new(5.0, 0.0, -10.0));
+    for k in 1..50u64 {
+        ex.update(k * 20_000, &there);
+    }
+    assert_eq!(ex.current_seq(), 2);
+    let events = ex.take_events();
+    let got: Vec<SetActuator> = events
+        .iter()
+        .filter_map(|e| match e {
+            ExecEvent::SetActuator(c) => Some(*c),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![SetActuator {
+            values_e7: [None, None, None, None, Some(5_000_000), None],
+            index: 0
+        }]
+    );
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, ExecEvent::Skipped { .. }))
+    );
+}
