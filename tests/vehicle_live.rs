@@ -67,8 +67,11 @@ fn heartbeat_params_and_unknown_commands() {
         Duration::from_secs(5),
     );
     assert_eq!(r, Some(MavResult::MAV_RESULT_UNSUPPORTED));
-    let r = v.command(MavCmd::MAV_CMD_DO_ORBIT, NAN7, Duration::from_secs(5));
+    let r = v.command(MavCmd::MAV_CMD_DO_GRIPPER, NAN7, Duration::from_secs(5));
     assert_eq!(r, Some(MavResult::MAV_RESULT_UNSUPPORTED));
+    // DO_ORBIT is taken in the air only: on the ground, TEMPORARILY_REJECTED.
+    let r = v.command(MavCmd::MAV_CMD_DO_ORBIT, NAN7, Duration::from_secs(5));
+    assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
 
     // INT32 bytewise: the bits of 2 in the float, echoed with the same type and bits.
     let echo = v
