@@ -102,6 +102,8 @@ def check_circle(samples, centre, radius_m: float, speed_mps: float, clockwise: 
     duration = samples[-1][0] - samples[0][0]
     rate = turned / duration
     want = (1.0 if clockwise else -1.0) * speed_mps / radius_m
+    print(f"orbit r={radius_m} v={speed_mps}: worst radius error {worst_r:.3f} m, rate {rate:.4f} rad/s "
+          f"(want {want:.4f}), worst heading error {math.degrees(worst_yaw):.1f} deg")
     assert worst_r < 1.0, f"off the {radius_m} m radius by {worst_r:.2f} m"
     assert abs(rate - want) <= 0.1 * abs(want), f"angular rate {rate:.4f} rad/s, want {want:.4f}"
     if face_centre:
