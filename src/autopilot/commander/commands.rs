@@ -259,8 +259,6 @@ impl Autopilot {
             // Idempotent: a repeated request (MAVSDK resend, QGC retry) changes nothing.
             return CommandOutcome::ACCEPTED;
         }
-        // The pilot's choice during an RC-loss failsafe's delay takes over.
-        self.rc_failsafe.user_takeover();
         self.change_mode(state, Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
@@ -405,7 +403,6 @@ impl Autopilot {
         if !self.fence_allows(centre, params) {
             return CommandOutcome::denied("Orbit denied: centre outside the geofence");
         }
-        self.rc_failsafe.user_takeover();
         self.change_mode(ModeState::Orbit(orbit), Entry::Fresh, None);
         CommandOutcome::ACCEPTED
     }
