@@ -291,7 +291,8 @@ fn excepted(mode: FlightMode, bits: i32) -> bool {
         | FlightMode::Takeoff
         | FlightMode::Land
         | FlightMode::Return
-        | FlightMode::FollowTarget => 1,
+        | FlightMode::FollowTarget
+        | FlightMode::Orbit => 1,
         FlightMode::Offboard => 2,
         _ => return false,
     };

@@ -88,6 +88,8 @@ pub enum ModeState {
     Offboard,
     /// AUTO.FOLLOW_TARGET (its state is the commander's [`super::follow::FollowMe`]).
     FollowTarget,
+    /// POSCTL.ORBIT: the orbit and its phase ([`super::orbit`]).
+    Orbit(super::orbit::Orbit),
 }
 
 impl ModeState {
@@ -134,6 +136,7 @@ impl ModeState {
             ModeState::Mission(_) => FlightMode::Mission,
             ModeState::Offboard => FlightMode::Offboard,
             ModeState::FollowTarget => FlightMode::FollowTarget,
+            ModeState::Orbit(_) => FlightMode::Orbit,
         }
     }
 
@@ -239,6 +242,14 @@ impl ActiveMode {
     pub fn return_mut(&mut self) -> Option<&mut ReturnState> {
         match &mut self.state {
             ModeState::Return(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// Orbit's data, in Orbit.
+    pub fn orbit_mut(&mut self) -> Option<&mut super::orbit::Orbit> {
+        match &mut self.state {
+            ModeState::Orbit(o) => Some(o),
             _ => None,
         }
     }
