@@ -196,7 +196,11 @@ const ACCEL_LP_TAU_S: f64 = 0.3;
 const AXIS_NOISE: AxisNoise = AxisNoise {
     accel: 0.35,
     bias: 0.003,
+    sensor_bias: 0.0,
 };
+/// Random walk of the barometer's offset while another source is the height reference
+/// (m / sqrt(Hz)): its offset is learned slowly against that reference.
+const BARO_BIAS_NSD: f64 = 0.005;
 /// Initial standard deviations `[p, v, b]`.
 const AXIS_SIGMA0: [f64; 3] = [0.5, 0.3, 0.2];
 
@@ -237,8 +241,9 @@ pub struct Estimator {
     gps: Seen,
     /// Field at home (gauss, NED) and its declination (rad).
     field: Option<(Geodetic, f64)>,
-    /// Barometer: pressure altitude minus height (m); GNSS: AMSL minus home AMSL minus height.
-    baro_offset_m: Option<f64>,
+    /// The barometer's offset is a state of the down axis (`c`: minus the pressure altitude is
+    /// `p + c`), started at the first sample; GNSS: AMSL minus home AMSL minus height.
+    baro_bias_known: bool,
     gnss_offset_m: f64,
     height_source: HeightSource,
     last_xy_aid_us: Option<u64>,
@@ -268,7 +273,7 @@ impl Estimator {
             baro: Seen::default(),
             gps: Seen::default(),
             field: None,
-            baro_offset_m: None,
+            baro_bias_known: false,
             gnss_offset_m: 0.0,
             height_source: HeightSource::None,
             last_xy_aid_us: None,
@@ -311,7 +316,7 @@ impl Estimator {
             axis.x.y = vel_ned_mps[k];
             self.axes[k] = axis;
         }
-        self.baro_offset_m = None;
+        self.baro_bias_known = false;
         self.last_us = Some(time_us);
         self.last_xy_aid_us = Some(time_us);
         self.last_z_aid_us = Some(time_us);
@@ -441,8 +446,17 @@ impl Estimator {
             // Translational prediction: a = R f + g.
             let a_ned = att.q * accel + Vector3::new(0.0, 0.0, g);
             if a_ned.iter().all(|c| c.is_finite()) {
+                // The barometer's offset wanders only while another source is the reference.
+                let down = AxisNoise {
+                    sensor_bias: if self.height_source == HeightSource::Gnss {
+                        BARO_BIAS_NSD
+                    } else {
+                        0.0
+                    },
+                    ..AXIS_NOISE
+                };
                 for (k, axis) in self.axes.iter_mut().enumerate() {
-                    axis.predict(a_ned[k], dt, AXIS_NOISE);
+                    axis.predict(a_ned[k], dt, if k == 2 { down } else { AXIS_NOISE });
                 }
             }
         }
@@ -524,8 +538,10 @@ impl Estimator {
         let baro_ok = self.baro.fresh(now_us, BARO_TIMEOUT_US)
             && f.healthy(SensorUnit::Baro)
             && s.baro.pressure_alt_m.is_finite();
-        if baro_ok && self.baro_offset_m.is_none() {
-            self.baro_offset_m = Some(s.baro.pressure_alt_m - h_est);
+        let baro_r = BARO_SIGMA_M.powi(2);
+        if baro_ok && !self.baro_bias_known {
+            self.axes[2].init_sensor_bias(-s.baro.pressure_alt_m, baro_r);
+            self.baro_bias_known = true;
         }
         let rejected = |since: Option<u64>| since.is_some_and(|t| now_us - t >= HEIGHT_REJECT_US);
         let baro_usable = baro_ok && !rejected(self.baro_reject_since_us);
@@ -551,7 +567,11 @@ impl Estimator {
             // Switch without a jump: the new source's offset makes it read the estimate now.
             match source {
                 HeightSource::Baro => {
-                    self.baro_offset_m = Some(s.baro.pressure_alt_m - h_est);
+                    // The offset learned against the other source stays, unless the barometer
+                    // was being refused: then it is started again at the estimate.
+                    if self.baro_reject_since_us.is_some() {
+                        self.axes[2].init_sensor_bias(-s.baro.pressure_alt_m, baro_r);
+                    }
                     self.baro_reject_since_us = None;
                 }
                 HeightSource::Gnss => {
@@ -569,28 +589,34 @@ impl Estimator {
             }
             self.height_source = source;
         }
-        let height_meas = match source {
-            HeightSource::Baro if self.baro.new => self
-                .baro_offset_m
-                .map(|o| (s.baro.pressure_alt_m - o, BARO_SIGMA_M.powi(2))),
-            HeightSource::Gnss if self.gps.new => Some((
-                s.gps.alt_amsl_m - home.alt_amsl_m - self.gnss_offset_m,
-                s.gps.epv_m.max(GPS_ALT_SIGMA_MIN_M).powi(2),
-            )),
-            _ => None,
-        };
-        if let Some((h, r)) = height_meas {
+        // The GNSS height when it is the source; the barometer (through its offset state) when
+        // it is the source, and beside the GNSS height as PX4 fuses every height sensor.
+        if source == HeightSource::Gnss && self.gps.new {
+            let h = s.gps.alt_amsl_m - home.alt_amsl_m - self.gnss_offset_m;
+            let r = s.gps.epv_m.max(GPS_ALT_SIGMA_MIN_M).powi(2);
             let fz = self.axes[2].fuse(0, -h, r, GATE);
             ratios.pos_vert = fz.test_ratio;
-            let since = match source {
-                HeightSource::Baro => &mut self.baro_reject_since_us,
-                _ => &mut self.gnss_reject_since_us,
-            };
             if fz.accepted {
-                *since = None;
+                self.gnss_reject_since_us = None;
                 self.last_z_aid_us = Some(now_us);
             } else {
-                since.get_or_insert(now_us);
+                self.gnss_reject_since_us.get_or_insert(now_us);
+            }
+        }
+        if source == HeightSource::Baro {
+            // The reference: its offset is the one it has, not a quantity to learn.
+            self.axes[2].freeze_sensor_bias();
+        }
+        if baro_ok && self.baro.new && source != HeightSource::None {
+            let fz = self.axes[2].fuse_biased(-s.baro.pressure_alt_m, baro_r, GATE);
+            if source == HeightSource::Baro {
+                ratios.pos_vert = fz.test_ratio;
+            }
+            if fz.accepted {
+                self.baro_reject_since_us = None;
+                self.last_z_aid_us = Some(now_us);
+            } else {
+                self.baro_reject_since_us.get_or_insert(now_us);
             }
         }
 

@@ -7,6 +7,7 @@ pub mod fleet;
 pub mod live;
 pub mod logs;
 pub mod mission_batch;
+pub mod nav_hover;
 pub mod station;
 pub mod tlog_writer;
 pub mod vehicle;
