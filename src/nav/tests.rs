@@ -278,3 +278,37 @@ fn the_same_samples_give_the_same_estimate() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn with_the_gnss_as_reference_the_barometer_learns_its_offset_and_keeps_the_height_without_gnss() {
+    let mut rig = Rig::new(Flight::hover(-5.0, 0.0), gnss());
+    // A pressure offset of 30 Pa (about 2.5 m of pressure altitude) to be learned.
+    rig.sensors.configure(SensorConfig {
+        baro_offset_pa: 30.0,
+        ..SensorConfig::default()
+    });
+    rig.run(40.0, |_, _| {});
+    let mut sum = 0.0;
+    let mut n = 0.0;
+    rig.run(20.0, |e, t| {
+        sum += (e.pos_ned_m.z - t.pos_ned_m.z).powi(2);
+        n += 1.0;
+    });
+    let rms = (sum / n).sqrt();
+    println!("height error rms on GNSS + barometer {rms:.3} m");
+    assert!(rms < 0.15, "height error rms {rms}");
+    // The GNSS gone: the barometer is the source with the offset it learned; the height holds.
+    let before = rig.est().pos_ned_m.z;
+    rig.fail(SensorUnit::Gps, FailureType::Off);
+    let mut worst = 0.0f64;
+    rig.run(10.0, |e, t| {
+        worst = worst.max((e.pos_ned_m.z - t.pos_ned_m.z).abs());
+    });
+    assert_eq!(rig.est().height_source, HeightSource::Baro);
+    assert!(rig.est().flags.pos_vert);
+    println!("after the GNSS loss: {before:.3} m, error up to {worst:.3} m");
+    assert!(
+        worst < 0.3,
+        "height error after the GNSS loss up to {worst}"
+    );
+}
