@@ -31,7 +31,10 @@ impl Autopilot {
                 self.refgen.brake()
             }
             ModeState::Stick(_) => self.stick_state.reset(self.view.yaw_rad),
-            ModeState::Mission(_) | ModeState::Land | ModeState::FollowTarget | ModeState::Orbit(_) => {}
+            ModeState::Mission(_)
+            | ModeState::Land
+            | ModeState::FollowTarget
+            | ModeState::Orbit(_) => {}
             ModeState::Takeoff(t) => {
                 let here = self.refgen.braking_point();
                 self.refgen
