@@ -1184,3 +1184,22 @@ fn follow_me_flies_behind_a_target_moving_north_and_holds_when_it_is_lost() {
     assert!((stop.x - (last_seen - 8.0)).abs() < 2.0, "{:?}", stop);
     assert_eq!(s.ap.mode(), FlightMode::FollowTarget);
 }
+
+#[test]
+fn mission_selected_on_the_ground_before_arming_takes_off_at_arming() {
+    // QGC's order: Mission mode chosen on the ground, then arm (PX4 starts the mission).
+    let mut s = Script::new();
+    let items: Vec<_> = (0..3)
+        .map(|i| mavsdk_wp(10.0 * f64::from(i), 0.0, 0.0))
+        .collect();
+    s.ap.load_mission(&items, &s.params);
+    assert_eq!(
+        s.cmd(VehicleCommand::SetFlightMode(FlightMode::Mission)),
+        CommandResult::Accepted
+    );
+    s.run(2.0);
+    arm(&mut s);
+    s.run(8.0);
+    assert!(s.ap.armed(), "still armed");
+    assert!(s.view.pos_m.z > 5.0, "climbing: {:?}", s.view.pos_m);
+}
