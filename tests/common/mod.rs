@@ -1,9 +1,10 @@
 //! Shared by integration tests (`mod common;`): a global allocator that counts allocations, so
 //! a test can assert a code path allocates nothing (install with `#[global_allocator] static
-//! GLOBAL: common::Counting = common::Counting;`), and [`vehicle`], a MAVLink client of the real
-//! binary. Each test binary uses part of it, hence the dead-code allowance.
+//! GLOBAL: common::Counting = common::Counting;`), [`vehicle`], a MAVLink client of the real
+//! binary, and [`tlog`], reading what it logged and sent. Each test binary uses part of it, hence the dead-code allowance.
 #![allow(dead_code)]
 
+pub mod tlog;
 pub mod vehicle;
 
 use std::alloc::{GlobalAlloc, Layout, System};
