@@ -177,8 +177,18 @@ def test_offboard_position_target_3576_moves_vehicle(sitl, gcs):
                 break
     assert mode_ack == ACCEPTED, "no ACK for DO_SET_MODE offboard"
     assert reached is not None, "vehicle did not reach the offboard position target within 0.3 m"
-    hb = gcs.recv("HEARTBEAT", 5)
-    assert hb.custom_mode == PX4_OFFBOARD
+    # Still streaming, the vehicle is in Offboard (the next HEARTBEAT can be up to 1 s of vehicle time
+    # away, as long as COM_OF_LOSS_T: keep the setpoints coming until it is here).
+    hb = None
+    t_hb = time.monotonic() + wall_s(3, 5)
+    while hb is None and time.monotonic() < t_hb:
+        gcs.mav.set_position_target_local_ned_send(0, 1, 0, mavlink.MAV_FRAME_LOCAL_NED, mask, *target,
+                                                   0, 0, 0, 0, 0, 0, 0, 0)
+        hb = gcs.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.05)
+        if hb is not None and hb.get_srcComponent() != 1:
+            hb = None
+    assert hb is not None, "no HEARTBEAT while streaming"
+    assert hb.custom_mode == PX4_OFFBOARD, f"0x{hb.custom_mode:08x}"
     # Stop streaming: after COM_OF_LOSS_T the vehicle falls back to Hold.
     gcs.recv("HEARTBEAT", wall_s(5), lambda m: m.custom_mode == PX4_HOLD, "HOLD after the setpoint stream stopped")
 
