@@ -309,8 +309,14 @@ pub struct Link {
 /// one link at speed 1, so below about `--speed 18` nothing changes) every stream keeps its
 /// vehicle-time rate; above it, stream messages are skipped (thinned) until the budget refills,
 /// as PX4 slows its streams to a link's data rate. Replies and event messages (acks,
-/// parameters, mission, FTP, MISSION_CURRENT on change, the heartbeat) are never skipped.
+/// parameters, mission, FTP, MISSION_CURRENT on change, the heartbeat) are never skipped, nor
+/// streams at [`WALL_BUDGET_EXEMPT_INTERVAL_US`] or slower: they are the state a client waits for
+/// (home, health, battery), each a few kB per wall second even at 200x, and the fast streams
+/// drain the bucket so steadily that a slow one, due on one tick in hundreds, was skipped
+/// nearly every time (MAVSDK then waited forever for its home position).
 pub const WALL_STREAM_BYTES_PER_S: u64 = 500_000;
+/// Streams this slow (vehicle time, µs) or slower are outside the wall-clock stream budget.
+pub const WALL_BUDGET_EXEMPT_INTERVAL_US: u64 = 1_000_000;
 
 /// A token bucket on the transfer clock (see [`WALL_STREAM_BYTES_PER_S`]).
 #[derive(Debug, Default)]
@@ -555,13 +561,16 @@ impl Link {
                 wall_budget,
                 ..
             } = self;
-            let mut emit = |m: &MavMessage| {
+            let mut emit = |m: &MavMessage, interval_us: u64| {
                 // The heartbeat always goes out; other streams only within the budgets.
                 if m.message_id() != telemetry::id::HEARTBEAT {
                     if !guard.stream_allowed() {
                         return;
                     }
-                    if wall.is_some() && wall_budget.tokens <= 0 {
+                    if wall.is_some()
+                        && interval_us < WALL_BUDGET_EXEMPT_INTERVAL_US
+                        && wall_budget.tokens <= 0
+                    {
                         wall_budget.skipped += 1;
                         return;
                     }
@@ -575,11 +584,11 @@ impl Link {
                     wall_budget.tokens -= n as i64;
                 }
             };
-            scheduler.due(now_us, |id| {
+            scheduler.due(now_us, |id, interval_us| {
                 if id == telemetry::id::MISSION_CURRENT {
-                    emit(&api.mission().mission_current());
+                    emit(&api.mission().mission_current(), interval_us);
                 } else {
-                    telemetry::build(id, st, &mut emit);
+                    telemetry::build(id, st, &mut |m| emit(m, interval_us));
                 }
             });
         }

@@ -444,12 +444,13 @@ impl Scheduler {
             .and_then(|s| s.interval_us)
     }
 
-    /// Call `each(msg_id)` for every stream due at `now_us`, and schedule its next time.
-    pub fn due(&mut self, now_us: u64, mut each: impl FnMut(u32)) {
+    /// Call `each(msg_id, interval_us)` for every stream due at `now_us`, and schedule its next
+    /// time.
+    pub fn due(&mut self, now_us: u64, mut each: impl FnMut(u32, u64)) {
         for s in self.streams.iter_mut() {
             let Some(iv) = s.interval_us else { continue };
             if now_us >= s.next_due_us {
-                each(s.msg_id);
+                each(s.msg_id, iv);
                 s.next_due_us += iv;
                 if s.next_due_us <= now_us {
                     s.next_due_us = now_us + iv;
@@ -1479,7 +1480,7 @@ mod tests {
         let mut s = Scheduler::new(LinkKind::Gcs);
         let mut count = std::collections::HashMap::new();
         for t in 0..10_000u64 {
-            s.due(t * 1000, |id| *count.entry(id).or_insert(0) += 1);
+            s.due(t * 1000, |id, _| *count.entry(id).or_insert(0) += 1);
         }
         assert_eq!(count[&id::HEARTBEAT], 10);
         assert_eq!(count[&id::ATTITUDE], 500);
@@ -1508,7 +1509,7 @@ mod tests {
         assert!(s.set_interval(id::HEARTBEAT, 1_000_000.0, 0).is_ok());
         let mut count = std::collections::HashMap::new();
         for t in 10_000..11_000u64 {
-            s.due(t * 1000, |id| *count.entry(id).or_insert(0) += 1);
+            s.due(t * 1000, |id, _| *count.entry(id).or_insert(0) += 1);
         }
         assert_eq!(count.get(&id::ATTITUDE), None);
         assert_eq!(count[&id::HOME_POSITION], 10);

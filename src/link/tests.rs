@@ -817,7 +817,7 @@ fn faster_than_real_time_the_streams_fit_the_wall_clock_budget() {
     let run = |wall_per_tick_us: u64| {
         let mut v = TestVehicle::new();
         let mut link = Link::new(LinkKind::Api, 1);
-        let (mut bytes, mut heartbeats) = (0usize, 0);
+        let (mut bytes, mut heartbeats, mut homes) = (0usize, 0, 0);
         let mut out = Outbox::new();
         for k in 0..10_000u64 {
             out.clear();
@@ -826,8 +826,10 @@ fn faster_than_real_time_the_streams_fit_the_wall_clock_budget() {
             for f in out.tx_frames() {
                 bytes += f.len();
                 heartbeats += usize::from(f[7] == 0 && f[8] == 0 && f[9] == 0);
+                homes += usize::from(f[7] == 242 && f[8] == 0 && f[9] == 0);
             }
         }
+        assert_eq!(homes, 5, "HOME_POSITION at 0.5 Hz for 10 s, never thinned");
         (bytes, heartbeats, link.wall_throttled())
     };
     let (bytes, heartbeats, skipped) = run(5);
