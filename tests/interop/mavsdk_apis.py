@@ -19,7 +19,7 @@ import subprocess
 
 import pytest
 
-from conftest import _ACTIVE, Loop, Sitl, first_match, free_tcp_port
+from conftest import _ACTIVE, Loop, MavClient, Sitl, first_match, free_tcp_port
 
 KINDS = ["native", "grpc"]
 
@@ -179,6 +179,26 @@ def flight_session(kind: str, tmp_path_factory, prefix: str, plugins: tuple[str,
             api.close()
         loop.close()
         sitl.stop()
+
+
+@contextlib.contextmanager
+def connected_flight_session(kind: str, tmp_path_factory, prefix: str, plugins: tuple[str, ...]):
+    """A [`flight_session`] with its MAVSDK API connected and a pymavlink client on the GCS link
+    (`state["gcs"]`) to check the outcome from the other link."""
+    with flight_session(kind, tmp_path_factory, prefix, plugins) as state:
+        state["gcs"] = MavClient(state["sitl"].gcs_port)
+        try:
+            state["loop"].run(state["api"].connect(), 30, "connect")
+            yield state
+        finally:
+            state["gcs"].close()
+
+
+async def wait_armable(api) -> None:
+    """Until MAVSDK's health says armable with global and home position."""
+    async for h in api.stream("health"):
+        if h.is_armable and h.is_global_position_ok and h.is_home_position_ok:
+            return
 
 
 def chain_step(flight: dict, request):

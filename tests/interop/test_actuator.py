@@ -17,7 +17,7 @@ import math
 import pytest
 
 from conftest import MavClient, mavlink, offset_latlon, wall_s
-from mavsdk_apis import KINDS, flight_session
+from mavsdk_apis import KINDS, connected_flight_session, wait_armable
 from safety_util import ACCEPTED, set_int, set_real
 
 INT32_MAX = 2**31 - 1
@@ -88,19 +88,8 @@ def test_command_long_and_command_int_set_the_routed_outputs(sitl, gcs):
 
 @pytest.fixture(params=KINDS)
 def flight(request, tmp_path_factory):
-    with flight_session(request.param, tmp_path_factory, "actuator", PLUGINS) as state:
-        state["gcs"] = MavClient(state["sitl"].gcs_port)
-        try:
-            state["loop"].run(state["api"].connect(), 30, "connect")
-            yield state
-        finally:
-            state["gcs"].close()
-
-
-async def wait_armable(api) -> None:
-    async for h in api.stream("health"):
-        if h.is_armable and h.is_global_position_ok and h.is_home_position_ok:
-            return
+    with connected_flight_session(request.param, tmp_path_factory, "actuator", PLUGINS) as state:
+        yield state
 
 
 async def mavsdk_output(api, index: int, us: float) -> list[float]:

@@ -16,7 +16,7 @@ import math
 import pytest
 
 from conftest import SPEED, HOME_AMSL_M, MavClient, mavlink, ne_of, offset_latlon, wall_s
-from mavsdk_apis import KINDS, flight_session
+from mavsdk_apis import KINDS, connected_flight_session, wait_armable
 
 PLUGINS = ("telemetry", "action")
 
@@ -42,19 +42,8 @@ def wait_at(gcs: MavClient, north_m: float, east_m: float, height_m: float, vehi
 
 @pytest.fixture(params=KINDS)
 def flight(request, tmp_path_factory):
-    with flight_session(request.param, tmp_path_factory, "goto", PLUGINS) as state:
-        state["gcs"] = MavClient(state["sitl"].gcs_port)
-        try:
-            state["loop"].run(state["api"].connect(), 30, "connect")
-            yield state
-        finally:
-            state["gcs"].close()
-
-
-async def wait_armable(api) -> None:
-    async for h in api.stream("health"):
-        if h.is_armable and h.is_global_position_ok and h.is_home_position_ok:
-            return
+    with connected_flight_session(request.param, tmp_path_factory, "goto", PLUGINS) as state:
+        yield state
 
 
 def test_goto_py_hold_in_the_spool_up_keeps_the_takeoff_and_goto_flies_there(flight):

@@ -16,7 +16,7 @@ import math
 import pytest
 
 from conftest import HOME_AMSL_M, MavClient, mavlink, ne_of, offset_latlon, wall_s
-from mavsdk_apis import KINDS, flight_session
+from mavsdk_apis import KINDS, connected_flight_session
 
 PLUGINS = ("telemetry", "action")
 PX4_ORBIT = 0x01030000
@@ -26,13 +26,8 @@ ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 @pytest.fixture(params=KINDS)
 def flight(request, tmp_path_factory):
-    with flight_session(request.param, tmp_path_factory, "orbit", PLUGINS) as state:
-        state["gcs"] = MavClient(state["sitl"].gcs_port)
-        try:
-            state["loop"].run(state["api"].connect(), 30, "connect")
-            yield state
-        finally:
-            state["gcs"].close()
+    with connected_flight_session(request.param, tmp_path_factory, "orbit", PLUGINS) as state:
+        yield state
 
 
 async def take_off(api, alt_m: float) -> None:
