@@ -2,8 +2,9 @@
 //! vehicle held at 10 m for 30 s on the truth and on the estimate, for each height reference and
 //! a few sensor seeds, printed as a table.
 //!
-//! `cargo run --release --example nav_hover [--gps H V S] [SEED ...]` (default seeds 1 2 3;
-//! `--gps` sets `SIM_GPS_NOISE_H`, `SIM_GPS_NOISE_V` (m) and `SIM_GPS_NOISE_S` (m/s)).
+//! `cargo run --release --example nav_hover [--gps H V S TP TV] [SEED ...]` (default seeds 1 2
+//! 3; `--gps` sets `SIM_GPS_NOISE_H`, `SIM_GPS_NOISE_V` (m), `SIM_GPS_NOISE_S` (m/s) and the
+//! correlation times `SIM_GPS_NOISE_TP`, `SIM_GPS_NOISE_TV` (s; 0 is white noise)).
 
 use chadc_sitl::nav::NavSource;
 use chadc_sitl::runner::nav_hover::{HoverSpec, measure};
@@ -14,9 +15,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         if a == "--gps" {
-            let mut n = [0.0; 3];
+            let mut n = [0.0; 5];
             for x in n.iter_mut() {
-                let s = args.next().ok_or("--gps takes three numbers")?;
+                let s = args.next().ok_or("--gps takes five numbers: H V S TP TV")?;
                 *x = s.parse().map_err(|e| format!("--gps {s:?}: {e}"))?;
             }
             gps_noise = Some(n);

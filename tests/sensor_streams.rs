@@ -186,13 +186,15 @@ fn every_new_stream_decodes_and_carries_the_vehicle_state() {
             alt_amsl_m: f64::from(gps.alt) * 1e-3,
         },
     );
+    // Default noise 0.025 m per horizontal axis, 0.037 m vertical (stationary sigma): 5 sigma.
     assert!(
-        seen.xy().norm() < 3.0 && seen.z.abs() < 4.0,
+        seen.xy().norm() < 0.18 && seen.z.abs() < 0.19,
         "GPS {seen:?} off the truth"
     );
     assert_eq!(gps.fix_type, GpsFixType::GPS_FIX_TYPE_3D_FIX);
     assert_eq!((gps.satellites_visible, gps.eph, gps.epv), (10, 70, 110));
-    assert_eq!((gps.h_acc, gps.v_acc, gps.vel_acc), (707, 800, 50));
+    // The accuracies follow from the configured noise: sqrt(2) x 25 mm, 37 mm, 24 mm/s.
+    assert_eq!((gps.h_acc, gps.v_acc, gps.vel_acc), (35, 37, 24));
     assert_eq!(gps.time_usec, s.gps.time_us);
 
     // Odometry: the local position, body-frame velocity, the frames PX4 uses.

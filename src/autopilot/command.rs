@@ -197,6 +197,21 @@ pub enum VehicleCommand {
     SetActuator(super::actuators::SetActuator),
 }
 
+impl VehicleCommand {
+    /// Arm, then take off to MIS_TAKEOFF_ALT at the current heading: what a ground station's
+    /// "take off" button sends, in that order.
+    pub const ARM_AND_TAKE_OFF: [VehicleCommand; 2] = [
+        VehicleCommand::ArmDisarm {
+            arm: true,
+            force: false,
+        },
+        VehicleCommand::Takeoff {
+            alt_m: None,
+            yaw_ned_rad: None,
+        },
+    ];
+}
+
 /// The result of a command, mapped 1:1 onto MAV_RESULT by the link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandResult {

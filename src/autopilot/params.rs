@@ -311,9 +311,11 @@ param_table! {
     SimGpsUsed => "SIM_GPS_USED", Int, 10, 0, 50, "", false, "GPS satellites reported; fewer than 4 give no fix (PX4 name)";
     SimGpsRate => "SIM_GPS_RATE", Real, 8.0, 1.0, 20.0, "Hz", false, "GPS sample rate (ours; PX4's simulated GPS gives 8 Hz)";
     SimGpsDelay => "SIM_GPS_DELAY", Real, 0.0, 0.0, 500.0, "ms", false, "Age of the state a GPS sample reports (ours; PX4's SIH has none)";
-    SimGpsNoiseH => "SIM_GPS_NOISE_H", Real, 0.5, 0.0, 100.0, "m", false, "GPS horizontal position white noise, 1 sigma per axis (ours)";
-    SimGpsNoiseV => "SIM_GPS_NOISE_V", Real, 0.8, 0.0, 100.0, "m", false, "GPS vertical position white noise, 1 sigma (ours)";
-    SimGpsNoiseS => "SIM_GPS_NOISE_S", Real, 0.05, 0.0, 10.0, "m/s", false, "GPS velocity white noise, 1 sigma per axis (ours)";
+    SimGpsNoiseH => "SIM_GPS_NOISE_H", Real, 0.025, 0.0, 100.0, "m", false, "GPS horizontal position noise, stationary 1 sigma per axis of a Gauss-Markov process (ours; PX4's simulated GPS level)";
+    SimGpsNoiseV => "SIM_GPS_NOISE_V", Real, 0.037, 0.0, 100.0, "m", false, "GPS vertical position noise, stationary 1 sigma (ours; PX4's simulated GPS level)";
+    SimGpsNoiseS => "SIM_GPS_NOISE_S", Real, 0.024, 0.0, 10.0, "m/s", false, "GPS velocity noise, stationary 1 sigma per axis (ours; PX4's simulated GPS level)";
+    SimGpsNoiseTp => "SIM_GPS_NOISE_TP", Real, 0.46, 0.0, 100.0, "s", false, "GPS position noise correlation time, 0 white (ours; PX4's simulated GPS: 0.46 s)";
+    SimGpsNoiseTv => "SIM_GPS_NOISE_TV", Real, 0.2, 0.0, 100.0, "s", false, "GPS velocity noise correlation time, 0 white (ours; PX4's simulated GPS: 0.20 s)";
     // PX4 names that MAVSDK, QGroundControl and PX4's own test suite set or read, with PX4's
     // types and defaults (PX4 SITL's start-up values where they differ).
     ComRcLossT => "COM_RC_LOSS_T", Real, 0.5, 0.0, 35.0, "s", false, "Manual control loss timeout";

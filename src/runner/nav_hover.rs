@@ -34,8 +34,8 @@ pub struct HoverSpec {
     /// The window the deviations are taken over (s).
     pub window_s: f64,
     /// GPS noise other than the default: `SIM_GPS_NOISE_H`, `SIM_GPS_NOISE_V` (m),
-    /// `SIM_GPS_NOISE_S` (m/s).
-    pub gps_noise: Option<[f64; 3]>,
+    /// `SIM_GPS_NOISE_S` (m/s), `SIM_GPS_NOISE_TP`, `SIM_GPS_NOISE_TV` (s; 0 white).
+    pub gps_noise: Option<[f64; 5]>,
 }
 
 impl HoverSpec {
@@ -115,11 +115,13 @@ pub fn measure(spec: &HoverSpec) -> Result<HoverDeviation, HoverError> {
         v.set_param(p, x)
             .map_err(|e| HoverError::Setup(format!("{}: {e}", p.def().name)))?;
     }
-    if let Some([h, vert, speed]) = spec.gps_noise {
+    if let Some([h, vert, speed, tau_pos, tau_vel]) = spec.gps_noise {
         for (p, x) in [
             (Param::SimGpsNoiseH, h),
             (Param::SimGpsNoiseV, vert),
             (Param::SimGpsNoiseS, speed),
+            (Param::SimGpsNoiseTp, tau_pos),
+            (Param::SimGpsNoiseTv, tau_vel),
         ] {
             v.set_param(p, x)
                 .map_err(|e| HoverError::Setup(format!("{}: {e}", p.def().name)))?;
@@ -130,16 +132,7 @@ pub fn measure(spec: &HoverSpec) -> Result<HoverDeviation, HoverError> {
     for _ in 0..ticks(spec.ground_s) {
         v.tick();
     }
-    for cmd in [
-        VehicleCommand::ArmDisarm {
-            arm: true,
-            force: false,
-        },
-        VehicleCommand::Takeoff {
-            alt_m: None,
-            yaw_ned_rad: None,
-        },
-    ] {
+    for cmd in VehicleCommand::ARM_AND_TAKE_OFF {
         let r = v.command(cmd);
         if r.result != CommandResult::Accepted {
             return Err(HoverError::Refused(format!(

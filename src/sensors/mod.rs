@@ -13,18 +13,24 @@
 //! | gyroscope | true body rates (FRD) + bias + white noise | every tick |
 //! | magnetometer | the Earth's field at home ([`geomag`]) rotated into the body + offset + white noise | `SIM_MAG_RATE` |
 //! | barometer | ISA pressure at the true altitude ([`atmosphere`]) + offset + white noise; ISA temperature + offset; pressure altitude from the measured pressure | `SIM_BARO_RATE` |
-//! | GPS | true position and velocity `SIM_GPS_DELAY` ago + white noise; 3D fix when `SIM_GPS_USED` >= 4 | `SIM_GPS_RATE` |
+//! | GPS | true position and velocity `SIM_GPS_DELAY` ago + first-order Gauss-Markov noise; 3D fix when `SIM_GPS_USED` >= 4 | `SIM_GPS_RATE` |
 //!
 //! Defaults follow PX4's SIH quadrotor and its simulated sensors: accelerometer noise 0.1 m/s^2
 //! and gyroscope noise 0.01 rad/s per axis (`sih.cpp`), magnetometer 0.02 gauss at 50 Hz
 //! (`sensor_mag_sim`), barometer 1 Pa at 20 Hz (`sensor_baro_sim`), GPS at 8 Hz with 10
 //! satellites and no delay (`sensor_gps_sim`; PX4's SIH documentation has the estimator's
-//! `EKF2_GPS_DELAY` set to 0 because the simulated GPS has none). GPS noise is white per sample
-//! (PX4's older GPS simulator; current PX4 uses a correlated random walk); its reported accuracy
-//! follows from the configured noise (`eph` = sqrt(2) sigma_h, `epv` = sigma_v), its HDOP/VDOP are
-//! PX4's fixed 0.7 / 1.1.
+//! `EKF2_GPS_DELAY` set to 0 because the simulated GPS has none). GPS noise is correlated, as in
+//! PX4's current GPS simulator: each position and velocity axis carries a first-order
+//! Gauss-Markov process `n_k = phi n_(k-1) + sigma sqrt(1 - phi^2) w_k`, `phi = exp(-dt / tau)`,
+//! whose stationary standard deviation is the configured sigma (`SIM_GPS_NOISE_H/V/S`) and whose
+//! correlation time is `SIM_GPS_NOISE_TP` / `SIM_GPS_NOISE_TV` (0 gives white noise). The defaults
+//! are the stationary levels and correlations of PX4's model at 8 Hz: 2.5 cm horizontal, 3.7 cm
+//! vertical, 2.4 cm/s, with 0.46 s and 0.20 s correlation times (docs/nav.md). Its reported
+//! accuracy follows from the configured noise (`eph` = sqrt(2) sigma_h, `epv` = sigma_v), its
+//! HDOP/VDOP are PX4's fixed 0.7 / 1.1.
 //!
-//! The flight code does not read these samples: it flies on the true state.
+//! The navigation estimator (`crate::nav`) turns these samples into the state the flight code
+//! flies on when `SIM_NAV_SRC` = 1 (the live default); the plant itself never reads them.
 
 pub mod atmosphere;
 pub mod failure;
@@ -50,6 +56,21 @@ pub const HDOP_FIX: f64 = 0.7;
 pub const VDOP_FIX: f64 = 1.1;
 /// Accuracies (m, m/s) and dilutions reported without a fix (PX4's GPS simulator).
 pub const NO_FIX_ACCURACY: f64 = 100.0;
+
+/// The GPS noise defaults: the stationary levels and correlation times of PX4's GPS simulator.
+/// It runs, per 8 Hz sample, `n = 0.76 n + 0.016 w` on each horizontal position axis (1.5 times
+/// that vertically) and `n = 0.54 n + 0.02 w` on velocity, `w` standard normal: stationary
+/// sigma = 0.016 / sqrt(1 - 0.76^2) = 0.0246 m, correlation time -0.125 s / ln 0.76 = 0.456 s;
+/// velocity 0.02 / sqrt(1 - 0.54^2) = 0.0238 m/s, -0.125 s / ln 0.54 = 0.203 s.
+pub const GPS_NOISE_H_M: f64 = 0.025;
+/// Vertical: 1.5 times the horizontal level (PX4).
+pub const GPS_NOISE_V_M: f64 = 0.037;
+/// Velocity, every axis (PX4 has 1.2 times this vertically; one level here).
+pub const GPS_NOISE_VEL_MPS: f64 = 0.024;
+/// Position noise correlation time (s).
+pub const GPS_NOISE_TAU_POS_S: f64 = 0.46;
+/// Velocity noise correlation time (s).
+pub const GPS_NOISE_TAU_VEL_S: f64 = 0.2;
 
 /// The true state at the end of a tick, in MAVLink frames (NED / FRD).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,12 +122,16 @@ pub struct SensorConfig {
     pub gps_rate_hz: f64,
     /// Age of the state a GPS sample reports (µs).
     pub gps_delay_us: u64,
-    /// GPS horizontal position noise, 1 sigma per axis (m).
+    /// GPS horizontal position noise, stationary 1 sigma per axis (m).
     pub gps_noise_h_m: f64,
-    /// GPS vertical position noise, 1 sigma (m).
+    /// GPS vertical position noise, stationary 1 sigma (m).
     pub gps_noise_v_m: f64,
-    /// GPS velocity noise, 1 sigma per axis (m/s).
+    /// GPS velocity noise, stationary 1 sigma per axis (m/s).
     pub gps_noise_vel_mps: f64,
+    /// Correlation time of the GPS position noise (s; 0: white).
+    pub gps_noise_tau_pos_s: f64,
+    /// Correlation time of the GPS velocity noise (s; 0: white).
+    pub gps_noise_tau_vel_s: f64,
     /// Satellites the receiver reports.
     pub gps_satellites: u8,
 }
@@ -130,9 +155,11 @@ impl Default for SensorConfig {
             baro_rate_hz: 20.0,
             gps_rate_hz: 8.0,
             gps_delay_us: 0,
-            gps_noise_h_m: 0.5,
-            gps_noise_v_m: 0.8,
-            gps_noise_vel_mps: 0.05,
+            gps_noise_h_m: GPS_NOISE_H_M,
+            gps_noise_v_m: GPS_NOISE_V_M,
+            gps_noise_vel_mps: GPS_NOISE_VEL_MPS,
+            gps_noise_tau_pos_s: GPS_NOISE_TAU_POS_S,
+            gps_noise_tau_vel_s: GPS_NOISE_TAU_VEL_S,
             gps_satellites: 10,
         }
     }
@@ -337,6 +364,28 @@ pub struct Sensors {
     due_count: [u64; 5],
     /// The readings at the moment each STUCK failure started.
     stuck: SensorOutputs,
+    /// The GPS noise processes (position m, velocity m/s, NED) and the time of their last
+    /// step; none before the first GPS sample.
+    gps_noise: Option<GpsNoise>,
+}
+
+/// The state of the GPS's Gauss-Markov noise.
+#[derive(Debug, Clone, Copy)]
+struct GpsNoise {
+    time_us: u64,
+    pos_ned_m: Vector3<f64>,
+    vel_ned_mps: Vector3<f64>,
+}
+
+/// One step of a first-order Gauss-Markov process with stationary standard deviation `sigma`
+/// and correlation time `tau_s`, `dt_s` after its last value `n`; `None` (no last value) or a
+/// non-positive `tau_s` draws from the stationary distribution (white noise).
+fn gauss_markov(rng: &mut StdRng, n: Option<f64>, sigma: f64, tau_s: f64, dt_s: f64) -> f64 {
+    let phi = match n {
+        Some(_) if tau_s > 0.0 && dt_s.is_finite() && dt_s >= 0.0 => (-dt_s / tau_s).exp(),
+        _ => 0.0,
+    };
+    phi * n.unwrap_or(0.0) + noise1(rng, sigma * (1.0 - phi * phi).sqrt())
 }
 
 /// Uniform random in `[-scale, scale]` per component.
@@ -366,6 +415,7 @@ impl Sensors {
             history_len: 0,
             due_count: [0; 5],
             stuck: SensorOutputs::default(),
+            gps_noise: None,
         }
     }
 
@@ -650,12 +700,25 @@ impl Sensors {
         };
         let past = self.state_at(now_us.saturating_sub(delay_us));
         let rng = &mut self.rng.gps;
-        let pos_noise = Vector3::new(
-            noise1(rng, cfg.gps_noise_h_m),
-            noise1(rng, cfg.gps_noise_h_m),
-            noise1(rng, cfg.gps_noise_v_m),
-        );
-        let vel_noise = noise3(rng, cfg.gps_noise_vel_mps);
+        let last = self.gps_noise;
+        let dt_s = last.map_or(0.0, |l| now_us.saturating_sub(l.time_us) as f64 * 1e-6);
+        let mut step = |k: usize, sigma: f64, vel: bool| {
+            let (n, tau) = if vel {
+                (last.map(|l| l.vel_ned_mps[k]), cfg.gps_noise_tau_vel_s)
+            } else {
+                (last.map(|l| l.pos_ned_m[k]), cfg.gps_noise_tau_pos_s)
+            };
+            gauss_markov(rng, n, sigma, tau, dt_s)
+        };
+        let (h, v, s) = (cfg.gps_noise_h_m, cfg.gps_noise_v_m, cfg.gps_noise_vel_mps);
+        // Drawn in this order (position n, e, d, then velocity) so a seed gives one sequence.
+        let pos_noise = Vector3::new(step(0, h, false), step(1, h, false), step(2, v, false));
+        let vel_noise = Vector3::new(step(0, s, true), step(1, s, true), step(2, s, true));
+        self.gps_noise = Some(GpsNoise {
+            time_us: now_us,
+            pos_ned_m: pos_noise,
+            vel_ned_mps: vel_noise,
+        });
         let g = frames::ned_to_geodetic(home, past.pos_ned_m + pos_noise);
         let fix = cfg.gps_satellites >= MIN_SATELLITES_FOR_FIX;
         let (eph, epv, hdop, vdop, speed_acc) = if fix {

@@ -38,6 +38,8 @@ pub const SENSOR_PARAMS: &[Param] = &[
     Param::SimGpsNoiseH,
     Param::SimGpsNoiseV,
     Param::SimGpsNoiseS,
+    Param::SimGpsNoiseTp,
+    Param::SimGpsNoiseTv,
 ];
 
 /// True for a parameter of the sensor model.
@@ -77,6 +79,8 @@ impl SensorConfig {
             gps_noise_h_m: t.f(Param::SimGpsNoiseH),
             gps_noise_v_m: t.f(Param::SimGpsNoiseV),
             gps_noise_vel_mps: t.f(Param::SimGpsNoiseS),
+            gps_noise_tau_pos_s: t.f(Param::SimGpsNoiseTp),
+            gps_noise_tau_vel_s: t.f(Param::SimGpsNoiseTv),
             gps_satellites: t.i(Param::SimGpsUsed).clamp(0, i32::from(u8::MAX)) as u8,
         }
     }
@@ -107,6 +111,8 @@ mod tests {
             (from_table.gps_noise_h_m, d.gps_noise_h_m),
             (from_table.gps_noise_v_m, d.gps_noise_v_m),
             (from_table.gps_noise_vel_mps, d.gps_noise_vel_mps),
+            (from_table.gps_noise_tau_pos_s, d.gps_noise_tau_pos_s),
+            (from_table.gps_noise_tau_vel_s, d.gps_noise_tau_vel_s),
         ] {
             assert!(close(a, b), "{a} vs {b}");
         }

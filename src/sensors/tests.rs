@@ -91,6 +91,10 @@ fn noise_and_bias_have_the_configured_statistics() {
         gyro_bias_frd_radps: Vector3::new(0.01, 0.0, -0.02),
         mag_offset_frd_gauss: Vector3::new(0.0, 0.05, 0.0),
         baro_offset_pa: 50.0,
+        // White GPS noise here, so every sample is independent (the correlated default has its
+        // own test below).
+        gps_noise_tau_pos_s: 0.0,
+        gps_noise_tau_vel_s: 0.0,
         ..SensorConfig::default()
     };
     let mut s = Sensors::new(cfg);
@@ -138,9 +142,9 @@ fn noise_and_bias_have_the_configured_statistics() {
         ("gyro z", &gz, -0.02, 0.01),
         ("mag y", &my, field.y + 0.05, 0.02),
         ("baro", &baro, atmosphere::pressure_pa(488.0) + 50.0, 1.0),
-        ("gps north", &north, 0.0, 0.5),
-        ("gps down", &down, 0.0, 0.8),
-        ("gps vel east", &ve, 0.0, 0.05),
+        ("gps north", &north, 0.0, cfg.gps_noise_h_m),
+        ("gps down", &down, 0.0, cfg.gps_noise_v_m),
+        ("gps vel east", &ve, 0.0, cfg.gps_noise_vel_mps),
     ];
     for (name, xs, want_mean, sigma) in cases {
         let n = xs.len() as f64;
@@ -156,6 +160,90 @@ fn noise_and_bias_have_the_configured_statistics() {
     }
     // The sample counts are the rates: 200 s at 50, 20 and 8 Hz.
     assert_eq!((my.len(), baro.len(), north.len()), (10_000, 4_000, 1_600));
+}
+
+/// The GPS noise per axis over `seconds` at rest: (north position, east velocity) per sample.
+fn gps_noise_series(cfg: SensorConfig, seconds: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut s = Sensors::new(cfg);
+    let home = Geodetic::default();
+    let (mut north, mut ve, mut last) = (vec![], vec![], u64::MAX);
+    run(
+        &mut s,
+        seconds * 1000,
+        |k| at_rest(k * DT_US),
+        |s| {
+            let g = s.outputs().gps;
+            if g.time_us != last {
+                last = g.time_us;
+                let p = frames::geodetic_to_ned(
+                    &home,
+                    &Geodetic {
+                        lat_deg: g.lat_deg,
+                        lon_deg: g.lon_deg,
+                        alt_amsl_m: g.alt_amsl_m,
+                    },
+                );
+                north.push(p.x);
+                ve.push(g.vel_ned_mps.y);
+            }
+        },
+    );
+    (north, ve)
+}
+
+/// Lag-1 autocorrelation.
+fn lag1(xs: &[f64]) -> f64 {
+    let (m, sd) = mean_std(xs);
+    let n = xs.len() - 1;
+    let c: f64 = (0..n).map(|i| (xs[i] - m) * (xs[i + 1] - m)).sum::<f64>() / n as f64;
+    c / (sd * sd)
+}
+
+#[test]
+fn gps_noise_is_gauss_markov_with_the_configured_level_and_correlation() {
+    // 2000 s at 8 Hz: 16 000 samples, about 2 000 correlation times of the position noise.
+    let cfg = SensorConfig::default();
+    let (north, ve) = gps_noise_series(cfg, 2000);
+    let dt_s = 1.0 / cfg.gps_rate_hz;
+    for (name, xs, sigma, tau_s) in [
+        ("north", &north, cfg.gps_noise_h_m, cfg.gps_noise_tau_pos_s),
+        (
+            "vel east",
+            &ve,
+            cfg.gps_noise_vel_mps,
+            cfg.gps_noise_tau_vel_s,
+        ),
+    ] {
+        let (m, sd) = mean_std(xs);
+        let phi = (-dt_s / tau_s).exp();
+        // Correlated samples: the effective count is N (1 - phi) / (1 + phi); the bounds are 5
+        // of those standard errors.
+        let n_eff = xs.len() as f64 * (1.0 - phi) / (1.0 + phi);
+        assert!(m.abs() < 5.0 * sigma / n_eff.sqrt(), "{name}: mean {m}");
+        assert!(
+            (sd - sigma).abs() < 5.0 * sigma / (2.0 * n_eff).sqrt(),
+            "{name}: std {sd} vs {sigma}"
+        );
+        let r = lag1(xs);
+        assert!(
+            (r - phi).abs() < 0.03,
+            "{name}: lag-1 correlation {r} vs {phi}"
+        );
+    }
+    // PX4's per-sample coefficients at 8 Hz (0.76 position, 0.54 velocity) are what the
+    // default correlation times give.
+    assert!(((-dt_s / cfg.gps_noise_tau_pos_s).exp() - 0.76).abs() < 0.005);
+    assert!(((-dt_s / cfg.gps_noise_tau_vel_s).exp() - 0.54).abs() < 0.005);
+    // A zero correlation time is white noise.
+    let (white, _) = gps_noise_series(
+        SensorConfig {
+            gps_noise_tau_pos_s: 0.0,
+            ..cfg
+        },
+        2000,
+    );
+    let r = lag1(&white);
+    assert!(r.abs() < 0.05, "white: lag-1 correlation {r}");
 }
 
 #[test]
