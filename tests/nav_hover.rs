@@ -33,10 +33,14 @@ fn on_the_truth_the_hover_holds_still() {
 
 /// `(seed, [horizontal max, rms, vertical max, rms])` flying on the estimate, GNSS height.
 const GOLDEN_ESTIMATED: [(i32, [f64; 4]); 3] = [
-    (1, [0.213, 0.134, 0.139, 0.066]),
-    (2, [0.152, 0.099, 0.122, 0.073]),
-    (3, [0.133, 0.051, 0.102, 0.060]),
+    (1, [0.060, 0.037, 0.073, 0.031]),
+    (2, [0.065, 0.034, 0.072, 0.027]),
+    (3, [0.075, 0.026, 0.066, 0.025]),
 ];
+
+/// What makes the estimate the live vehicle's default (`SIM_NAV_SRC` = 1): the hover on it holds
+/// within this of the setpoint, horizontally and vertically, as the hover on the truth does.
+const DEFAULT_SOURCE_BOUND_M: f64 = 0.10;
 
 #[test]
 fn on_the_estimate_the_hover_deviation_is_the_golden_one() {
@@ -50,5 +54,9 @@ fn on_the_estimate_the_hover_deviation_is_the_golden_one() {
         // The vehicle flies the estimate: the true deviation is the estimation error, give or
         // take the control error.
         assert!((d.horiz_rms_m - d.est_horiz_rms_m).abs() < 0.02, "{d:?}");
+        assert!(
+            d.horiz_max_m < DEFAULT_SOURCE_BOUND_M && d.vert_max_m < DEFAULT_SOURCE_BOUND_M,
+            "seed {seed}: the estimate no longer holds the hover within 10 cm: {d:?}"
+        );
     }
 }

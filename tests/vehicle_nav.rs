@@ -114,3 +114,54 @@ fn gps_lost_in_flight_lands_and_disarms_and_reports_it() {
     );
     assert!(texts.contains(&"GPS lost: dead reckoning"), "{texts:?}");
 }
+
+/// An offboard attitude of -20 deg pitch at about hover thrust, held 3 s from a hover on the
+/// estimate: the vehicle holds the commanded pitch on its estimate, so the true pitch is off by
+/// the estimate's tilt error, which the acceleration's onset causes (the accelerometer's tilt
+/// correction is checked against the GPS velocity's derivative, which lags). The largest true
+/// error over the 3 s after the first 0.5 s: 0.9 deg with the 0.05 s low-pass of that
+/// derivative, 2.3 deg with the 0.3 s it had; bounded at 1.5 deg.
+#[test]
+fn an_offboard_pitch_is_flown_true_to_within_the_tilt_error_of_the_estimate() {
+    use chadc_sitl::autopilot::command::AttitudeSetpoint;
+    let mut v = flying(1.0, 1.0, 10.0);
+    for _ in 0..15_000 {
+        v.tick();
+    }
+    let level = AttitudeSetpoint {
+        q_ned: Some([1.0, 0.0, 0.0, 0.0]),
+        body_rates_frd_radps: [None; 3],
+        thrust: Some(0.5),
+    };
+    let half = (-10.0f64).to_radians();
+    let pitched = AttitudeSetpoint {
+        q_ned: Some([half.cos(), 0.0, half.sin(), 0.0]),
+        thrust: Some(0.53),
+        ..level
+    };
+    for _ in 0..50 {
+        v.command(VehicleCommand::OffboardAttitude(level));
+        v.tick();
+    }
+    let r = v.command(VehicleCommand::SetFlightMode(FlightMode::Offboard));
+    assert_eq!(r.result, chadc_sitl::autopilot::CommandResult::Accepted);
+    let mut worst_deg = 0.0f64;
+    for k in 0..3_500 {
+        v.command(VehicleCommand::OffboardAttitude(pitched));
+        v.tick();
+        if k >= 500 {
+            let pitch_deg = v.status().euler_ned_rad.y.to_degrees();
+            worst_deg = worst_deg.max((pitch_deg + 20.0).abs());
+        }
+    }
+    assert_eq!(v.autopilot().mode(), FlightMode::Offboard);
+    assert!(
+        v.status().vel_ned_mps.x > 5.0,
+        "flying north: {:?}",
+        v.status().vel_ned_mps
+    );
+    assert!(
+        worst_deg < 1.5,
+        "true pitch off the commanded -20 deg by {worst_deg:.2} deg"
+    );
+}

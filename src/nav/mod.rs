@@ -183,15 +183,21 @@ const GPS_RESET_US: u64 = 5_000_000;
 const HEADING_HOLD_US: u64 = 5_000_000;
 /// Innovation gate (standard deviations), PX4's EKF2_*_GATE order of magnitude.
 const GATE: f64 = 5.0;
+/// For this long after alignment the heading follows the magnetometer [`MAG_ALIGN_BOOST`] times
+/// faster: the first sample's noise (about 5 degrees at the default levels) is averaged out in a
+/// second instead of in the filter's own 3 s, so a vehicle armed at once holds the heading it
+/// had (PX4 refuses to arm until its heading has aligned).
+const MAG_ALIGN_US: u64 = 1_000_000;
+const MAG_ALIGN_BOOST: f64 = 10.0;
 /// The magnetometer's heading is refused beyond this error (rad).
 const MAG_GATE_RAD: f64 = 0.6;
 /// Measurement noise floors (m, m/s, rad).
-const GPS_POS_SIGMA_MIN_M: f64 = 0.1;
+const GPS_POS_SIGMA_MIN_M: f64 = 0.03;
 const GPS_VEL_SIGMA_MIN_MPS: f64 = 0.05;
 const BARO_SIGMA_M: f64 = 0.15;
 const GPS_ALT_SIGMA_MIN_M: f64 = 0.2;
 /// Low-pass time constant of the acceleration derived from GPS velocity (s).
-const ACCEL_LP_TAU_S: f64 = 0.3;
+const ACCEL_LP_TAU_S: f64 = 0.05;
 /// Process noise of the translational filter.
 const AXIS_NOISE: AxisNoise = AxisNoise {
     accel: 0.35,
@@ -256,6 +262,8 @@ pub struct Estimator {
     accel_lp: Vector3<f64>,
     last_gps_vel: Option<(u64, Vector3<f64>)>,
     yaw_unwrapped: f64,
+    /// When the attitude was aligned (the fast heading alignment runs from here).
+    aligned_at_us: Option<u64>,
     out: NavEstimate,
 }
 
@@ -285,6 +293,7 @@ impl Estimator {
             accel_lp: Vector3::zeros(),
             last_gps_vel: None,
             yaw_unwrapped: 0.0,
+            aligned_at_us: None,
             out: NavEstimate::default(),
         }
     }
@@ -398,6 +407,7 @@ impl Estimator {
             }
             self.yaw_unwrapped = a.euler().z;
             self.att = Some(a);
+            self.aligned_at_us = Some(now_us);
             // The position from the first fix (the height too when GNSS is the reference; with
             // the barometer, height 0 is where the estimator started, as PX4's origin).
             if f.healthy(SensorUnit::Gps) && s.gps.fix == GpsFix::Fix3d {
@@ -429,9 +439,12 @@ impl Estimator {
             let mag_err = if mag_ok {
                 let e = wrap_pi(decl - att.mag_heading(s.mag.field_frd_gauss));
                 mag_ratio = (e / MAG_GATE_RAD).powi(2);
+                let aligning = self
+                    .aligned_at_us
+                    .is_some_and(|t| now_us.saturating_sub(t) < MAG_ALIGN_US);
                 (e.abs() <= MAG_GATE_RAD).then(|| {
                     self.last_mag_us = Some(now_us);
-                    e
+                    if aligning { MAG_ALIGN_BOOST * e } else { e }
                 })
             } else {
                 None

@@ -83,6 +83,9 @@ def test_set_attitude_pitch_forward(step):
     loop.run(drone.offboard.set_attitude(Attitude(0.0, -20.0, 0.0, 0.53)), 5, "set_attitude forward")
     loop.run(vehicle_wait(step, 2.0), 30, "pitching")
     att = newest(gcs, "ATTITUDE")
+    # ATTITUDE is the true attitude; the controller holds the commanded one on its estimate
+    # (SIM_NAV_SRC 1), whose tilt is off by up to 1 deg while the acceleration sets in
+    # (tests/vehicle_nav.rs measures it headless).
     assert abs(math.degrees(att.pitch) + 20.0) < 2.0 and abs(math.degrees(att.roll)) < 2.0, \
         (math.degrees(att.roll), math.degrees(att.pitch))
     p = newest(gcs, "LOCAL_POSITION_NED")
