@@ -431,3 +431,30 @@ fn paper_reads_its_scenarios_at_run_time_and_leaves_every_run_auditable() {
     );
     assert!(out.join("s1_turbulence_position_error.png").exists());
 }
+
+/// `run` flies on the estimate by default (SIM_NAV_SRC 1) and `--nav truth` on the true state,
+/// as its start-up line says; a bad `--nav` is refused naming the values.
+#[test]
+fn run_flies_on_the_estimate_unless_told_truth() {
+    let started = |nav: Option<&str>| {
+        let mut c = bin();
+        c.args(["run", "--no-tlog", "--duration", "0.2", "--speed", "10"])
+            .args(["--gcs-local", "127.0.0.1:0", "--api-local", "127.0.0.1:0"])
+            .args(["--gcs-remote", "127.0.0.1:9", "--api-remote", "127.0.0.1:9"]);
+        if let Some(n) = nav {
+            c.args(["--nav", n]);
+        }
+        let out = c.output().expect("run");
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        (out.status.success(), err)
+    };
+    let (ok, err) = started(None);
+    assert!(ok && err.contains("flies on the estimated state"), "{err}");
+    let (ok, err) = started(Some("truth"));
+    assert!(ok && err.contains("flies on the truth state"), "{err}");
+    let (ok, err) = started(Some("kalman"));
+    assert!(
+        !ok && err.contains("truth") && err.contains("estimated"),
+        "{err}"
+    );
+}

@@ -404,7 +404,7 @@ param_table! {
     Ekf2GpsDelay => "EKF2_GPS_DELAY", Real, 110.0, 0.0, 300.0, "ms", false, "GPS measurement delay the estimator compensates", stored_only = true;
     Ekf2NoaidTout => "EKF2_NOAID_TOUT", Int, 5_000_000, 500_000, 10_000_000, "us", false, "Estimator: dead reckoning without aiding this long, then the position is invalid";
     ComPosFsDelay => "COM_POS_FS_DELAY", Int, 1, 1, 100, "s", false, "Position loss failsafe: the position invalid this long before the mode falls back (Land, Descend)";
-    SimNavSrc => "SIM_NAV_SRC", Int, 0, 0, 1, "", false, "What the flight code flies on: 0 the true state, 1 the estimator (ours; docs/nav.md)";
+    SimNavSrc => "SIM_NAV_SRC", Int, 1, 0, 1, "", false, "What the flight code flies on: 0 the true state, 1 the estimator (ours; docs/nav.md; headless scenario runs take [nav] source, truth by default)";
     SensBarAutocal => "SENS_BAR_AUTOCAL", Int, 1, 0, 1, "", false, "Calibrate the barometer offset to GNSS altitude", stored_only = true;
     SensEnGpssim => "SENS_EN_GPSSIM", Int, 1, 0, 1, "", false, "Simulated GPS on", reboot_required = true, stored_only = true;
     SensEnBarosim => "SENS_EN_BAROSIM", Int, 1, 0, 1, "", false, "Simulated barometer on", reboot_required = true, stored_only = true;

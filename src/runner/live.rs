@@ -108,6 +108,11 @@ pub struct RunArgs {
     /// Initial controller (default: CTL_TYPE's default).
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::control::ControllerKind::NAMES))]
     pub controller: Option<String>,
+    /// What the flight code flies on: `estimated` (the default: the navigation estimator on the
+    /// simulated sensors, as a real vehicle) or `truth` (the plant's true state). Sets
+    /// SIM_NAV_SRC's initial value (1 or 0); docs/nav.md.
+    #[arg(long, value_parser = ["truth", "estimated"])]
+    pub nav: Option<String>,
     /// GCS link local address (default 127.0.0.1:18570+instance). With --vehicles, vehicle i
     /// binds this port + i (unless --gcs-local-shared).
     #[arg(long)]
@@ -162,6 +167,7 @@ impl Default for RunArgs {
             stats: false,
             duration: None,
             controller: None,
+            nav: None,
             gcs_local: None,
             gcs_remote: None,
             api_local: None,
@@ -498,6 +504,17 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .set_param(Param::CtlType, f64::from(kind.ctl_type()))
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
         }
+        if let Some(nav) = args.nav.as_deref() {
+            let src = crate::nav::NavSource::from_name(nav)
+                .ok_or_else(|| anyhow::anyhow!("--nav must be truth or estimated, got {nav}"))?;
+            let v = match src {
+                crate::nav::NavSource::Truth => 0.0,
+                crate::nav::NavSource::Estimated => 1.0,
+            };
+            vehicle
+                .set_param(Param::SimNavSrc, v)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
         if let Some((path, plan)) = &plan {
             let items = plan.items.len();
             vehicle
@@ -531,13 +548,14 @@ pub fn run(args: RunArgs) -> Result<()> {
             );
         }
         tracing::info!(
-            "{who}landed and disarmed at {:.7}, {:.7}, {:.1} m AMSL; controller {}; speed x{}",
+            "{who}landed and disarmed at {:.7}, {:.7}, {:.1} m AMSL; controller {}; flies on the {} state (SIM_NAV_SRC); speed x{}",
             config.home.lat_deg,
             config.home.lon_deg,
             config.home.alt_amsl_m,
             crate::control::ControllerKind::from_ctl_type(vehicle.params().i(Param::CtlType))
                 .map(|k| k.name())
                 .unwrap_or("?"),
+            vehicle.nav_source().name(),
             if args.speed.is_finite() {
                 args.speed.to_string()
             } else {

@@ -124,11 +124,14 @@ pub fn run_with(
         ..VehicleConfig::default()
     };
     let mut v = Vehicle::new(Some(&s), &config)?;
-    // `[nav]`: the vehicle's own estimator (it always runs) flown on, with its height reference
-    // (both range-checked by the scenario's validation).
-    if s.nav.source == crate::nav::NavSource::Estimated {
-        let _ = v.set_param(crate::autopilot::Param::SimNavSrc, 1.0);
-    }
+    // `[nav]`: what the flight code flies on (the live vehicle's default is the estimate; a
+    // headless run flies on the truth unless its scenario says `estimated`), with the height
+    // reference (both range-checked by the scenario's validation).
+    let nav_src = match s.nav.source {
+        crate::nav::NavSource::Truth => 0.0,
+        crate::nav::NavSource::Estimated => 1.0,
+    };
+    let _ = v.set_param(crate::autopilot::Param::SimNavSrc, nav_src);
     let _ = v.set_param(
         crate::autopilot::Param::Ekf2HgtRef,
         f64::from(s.nav.hgt_ref),

@@ -146,15 +146,19 @@ def test_ground_truth_gps_and_odometry_agree_in_the_hover(step):
     drone, loop = step["drone"], step["loop"]
     gt = take(drone, loop, "ground_truth", 2, 10)[-1]
     pos = take(drone, loop, "position", 1, 10)[-1]
-    # Hovering within centimetres: the two true-state messages agree to the hover's drift.
+    # Both are true-state messages (HIL_STATE_QUATERNION, GLOBAL_POSITION_INT), read at different
+    # moments; the vehicle flies on its estimate (SIM_NAV_SRC 1, the default), so it wanders by
+    # the estimation error, about 7 cm at most in a hover (docs/nav.md): bounded here at 0.2 m.
     n, e = ne_of(gt.latitude_deg, gt.longitude_deg, pos.latitude_deg, pos.longitude_deg)
-    assert math.hypot(n, e) < 0.05 and abs(gt.absolute_altitude_m - pos.absolute_altitude_m) < 0.05, (gt, pos)
-    assert abs(gt.absolute_altitude_m - (HOME_AMSL_M + HOVER_ALT_M)) < 0.1, gt
+    assert math.hypot(n, e) < 0.2 and abs(gt.absolute_altitude_m - pos.absolute_altitude_m) < 0.2, (gt, pos)
+    assert abs(gt.absolute_altitude_m - (HOME_AMSL_M + HOVER_ALT_M)) < 0.2, gt
     gps = take(drone, loop, "raw_gps", 3, 10)
     for g in gps:
         n, e = ne_of(g.latitude_deg, g.longitude_deg, gt.latitude_deg, gt.longitude_deg)
-        # GPS noise 0.5 m horizontal, 0.8 m vertical (1 sigma): 5 sigma bounds.
-        assert math.hypot(n, e) < 3.6 and abs(g.absolute_altitude_m - gt.absolute_altitude_m) < 4.0, g
+        # GPS noise 0.025 m per horizontal axis, 0.037 m vertical (stationary 1 sigma), read
+        # against a truth sample up to a few hundred ms older while the vehicle moves by its
+        # estimation error: 0.3 m bounds.
+        assert math.hypot(n, e) < 0.3 and abs(g.absolute_altitude_m - gt.absolute_altitude_m) < 0.3, g
         assert (round(g.hdop, 2), round(g.vdop, 2)) == (0.7, 1.1), g
     od = take(drone, loop, "odometry", 2, 10)[-1]
     assert abs(od.position_body.z_m + HOVER_ALT_M) < 0.1, od
