@@ -38,7 +38,7 @@ pub const ALT_VEL_K_I: f64 = 0.5;
 pub const ALT_VEL_I_MAX: f64 = 3.0;
 /// Gravity for the vertical loop's feed-forward (m/s^2; the paper's value; the integral takes
 /// up a plant with another).
-const GRAVITY_MPS2: f64 = 9.81;
+pub const GRAVITY_MPS2: f64 = 9.81;
 
 /// The sticks, as PX4's `manual_control_setpoint` has them (throttle kept 0..1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -150,6 +150,8 @@ pub struct ManualConfig {
     pub manthr_min: f64,
     /// MPC_THR_HOVER.
     pub thr_hover: f64,
+    /// MPC_THR_MIN.
+    pub thr_min: f64,
     /// MPC_THR_MAX.
     pub thr_max: f64,
     /// MPC_THR_CURVE.
@@ -183,6 +185,7 @@ impl ManualConfig {
             acc_down_mps2: p.f(Param::MpcAccDownMax),
             manthr_min: p.f(Param::MpcManthrMin),
             thr_hover: p.f(Param::MpcThrHover),
+            thr_min: p.f(Param::MpcThrMin),
             thr_max: p.f(Param::MpcThrMax),
             thr_curve: p.i(Param::MpcThrCurve),
             acro_max_radps: Vector3::new(
@@ -437,26 +440,64 @@ impl AttitudeModeState {
                     let z = *self.z_hold_m.get_or_insert(v.height_m);
                     (ALT_HOLD_K_Z * (z - v.height_m)).clamp(-c.descent_max_mps, c.climb_max_mps)
                 };
-                self.climb_sp_mps = climb_sp;
-                let e = climb_sp - v.climb_mps;
-                if !v.on_ground {
-                    self.vz_integral_mps2 = (self.vz_integral_mps2 + ALT_VEL_K_I * e * dt_s)
-                        .clamp(-ALT_VEL_I_MAX, ALT_VEL_I_MAX);
-                } else {
-                    self.vz_integral_mps2 = self.vz_integral_mps2.min(0.0);
-                }
-                let a = (ALT_VEL_K_V * e + self.vz_integral_mps2)
-                    .clamp(-c.acc_down_mps2, c.acc_up_mps2);
-                let g = GRAVITY_MPS2;
-                let tilt_cos = (phi.cos() * theta.cos()).max(0.3);
-                let thrust_n =
-                    (v.hover_thrust_n * (1.0 + a / g) / tilt_cos).clamp(0.0, c.thr_max * full_n);
+                let thrust_n = self.climb_thrust(climb_sp, phi, theta, c, v, dt_s);
                 let yaw_rate = c
                     .yaw_rate(s)
                     .clamp(-c.att_yaw_max_radps, c.att_yaw_max_radps);
                 self.heading_target(phi, theta, yaw_rate, thrust_n, dt_s)
             }
         }
+    }
+
+    /// Level at the heading setpoint, climbing at `climb_sp_mps` (m/s, up) on Altitude mode's
+    /// vertical loop ([`Self::climb_thrust`]): PX4's Descend with a vertical velocity.
+    pub fn level_climb_target(
+        &mut self,
+        climb_sp_mps: f64,
+        c: &ManualConfig,
+        v: &AttitudeInput,
+        dt_s: f64,
+    ) -> AttitudeTarget {
+        let thrust_n = self.climb_thrust(climb_sp_mps, 0.0, 0.0, c, v, dt_s);
+        self.heading_target(0.0, 0.0, 0.0, thrust_n, dt_s)
+    }
+
+    /// Level at the heading setpoint with a fixed collective thrust (N); `climb_intent_mps` is
+    /// what [`Self::climb_setpoint_mps`] says (the land detector's descent intent).
+    pub fn level_thrust_target(
+        &mut self,
+        thrust_n: f64,
+        climb_intent_mps: f64,
+        dt_s: f64,
+    ) -> AttitudeTarget {
+        self.climb_sp_mps = climb_intent_mps;
+        self.heading_target(0.0, 0.0, 0.0, thrust_n, dt_s)
+    }
+
+    /// The vertical velocity loop (Altitude mode, Descend): the collective thrust (N) that flies
+    /// the climb setpoint `climb_sp_mps` (m/s, up) at the tilt `(phi, theta)`, hover thrust fed
+    /// forward, its integral advanced by `dt_s` (not wound up in ground contact).
+    fn climb_thrust(
+        &mut self,
+        climb_sp_mps: f64,
+        phi: f64,
+        theta: f64,
+        c: &ManualConfig,
+        v: &AttitudeInput,
+        dt_s: f64,
+    ) -> f64 {
+        self.climb_sp_mps = climb_sp_mps;
+        let e = climb_sp_mps - v.climb_mps;
+        if !v.on_ground {
+            self.vz_integral_mps2 = (self.vz_integral_mps2 + ALT_VEL_K_I * e * dt_s)
+                .clamp(-ALT_VEL_I_MAX, ALT_VEL_I_MAX);
+        } else {
+            self.vz_integral_mps2 = self.vz_integral_mps2.min(0.0);
+        }
+        let a = (ALT_VEL_K_V * e + self.vz_integral_mps2).clamp(-c.acc_down_mps2, c.acc_up_mps2);
+        let full_n = THRUST_FULL_SCALE_HOVERS * v.hover_thrust_n;
+        let tilt_cos = (phi.cos() * theta.cos()).max(0.3);
+        (v.hover_thrust_n * (1.0 + a / GRAVITY_MPS2) / tilt_cos).clamp(0.0, c.thr_max * full_n)
     }
 
     /// Roll and pitch (paper) from stick values, each scaled to MPC_MAN_TILT_MAX, the tilt

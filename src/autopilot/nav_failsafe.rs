@@ -256,15 +256,10 @@ fn enter(d: &mut NavDecision, f: Fallback) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const CFG: NavFailsafeConfig = NavFailsafeConfig {
-        delay_us: 1_000_000,
-        eph_max_m: 5.0,
-    };
-
-    fn good() -> NavView {
+impl NavView {
+    /// An estimator that vouches for everything (0.5 m accuracy, GNSS height): the scripted
+    /// tests' starting point.
+    pub(crate) fn all_valid() -> Self {
         NavView {
             known: true,
             flags: NavFlags {
@@ -283,6 +278,20 @@ mod tests {
             gps_ok: true,
             mag_ok: true,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CFG: NavFailsafeConfig = NavFailsafeConfig {
+        delay_us: 1_000_000,
+        eph_max_m: 5.0,
+    };
+
+    fn good() -> NavView {
+        NavView::all_valid()
     }
 
     /// Evaluate a script: `(time_s, mode, nav)` rows, the mode following the decisions.

@@ -4,16 +4,29 @@
 
 use nalgebra::Vector3;
 
+use super::manual_flight::attitude_input;
 use super::{
     Autopilot, DriveRequest, LAND_SLOW_HEIGHT_M, LIFTOFF_CLEARANCE_M, TAKEOFF_DONE_TOLERANCE_M,
     VehicleView,
 };
 use crate::autopilot::events::{AutopilotEvent, Severity};
+use crate::autopilot::manual::{ManualConfig, THRUST_FULL_SCALE_HOVERS};
 use crate::autopilot::mission_exec::{EndAction, ExecEvent, SetpointKind, VehicleSnapshot};
 use crate::autopilot::mode_state::{Entry, ModeState};
+use crate::autopilot::nav_failsafe::Fallback;
 use crate::autopilot::params::{Param, ParamTable};
+use crate::control::AttitudeTarget;
 use crate::control::reference::{PassThrough, ReferenceLimits};
 use crate::frames;
+
+/// Descend without a vertical velocity: PX4's constant downward acceleration (m/s^2) of
+/// FlightTaskDescend's "crash landing", flown as the thrust `hover (1 - a / g)` (0.97 of hover).
+pub const DESCEND_BLIND_ACC_MPS2: f64 = 0.3;
+
+/// Whether the estimator's vertical velocity is valid (always, without an estimator).
+fn vertical_velocity_valid(view: &VehicleView) -> bool {
+    !view.nav.known || view.nav.flags.velocity_vert
+}
 
 impl Autopilot {
     /// Set the reference target for the current mode, on entering it in the air.
@@ -139,6 +152,13 @@ impl Autopilot {
             self.enter_mode_airborne(params);
         }
         let mut attitude = None;
+        // The navigation failsafe's Descend (no horizontal position): flown on attitude alone.
+        let descend_on_attitude = matches!(self.mode.state(), ModeState::Land)
+            && self.nav_failsafe.active() == Some(Fallback::Descend);
+        if descend_on_attitude && !self.descend_on_attitude {
+            self.stick_state.reset(view.yaw_rad);
+        }
+        self.descend_on_attitude = descend_on_attitude;
         match *self.mode.state() {
             ModeState::Takeoff(t) => {
                 if self.refgen.settled() {
@@ -174,6 +194,9 @@ impl Autopilot {
                         );
                     }
                 }
+            }
+            ModeState::Land if descend_on_attitude => {
+                attitude = Some(self.descend_target(view, params, dt_s));
             }
             ModeState::Land => self.descend(view, params),
             ModeState::Return(r) => self.step_return(view, params, r.phase),
@@ -301,6 +324,39 @@ impl Autopilot {
         if let Some(y) = yaw {
             self.refgen.set_yaw_target(y);
         }
+    }
+
+    /// PX4's Descend, the navigation failsafe's fallback when the horizontal position is gone
+    /// (FlightTaskDescend): no horizontal position or velocity control, level (zero horizontal
+    /// acceleration), the heading it had on entry held. While the vertical velocity is valid it
+    /// descends at MPC_LAND_SPEED on Altitude mode's vertical loop; without one, at the thrust
+    /// of PX4's constant [`DESCEND_BLIND_ACC_MPS2`] downward, and in ground contact at
+    /// MPC_THR_MIN (PX4's position controller commands no thrust on ground contact). Either way
+    /// the climb intent the land detector reads is the descent at MPC_LAND_SPEED.
+    fn descend_target(
+        &mut self,
+        view: &VehicleView,
+        params: &ParamTable,
+        dt_s: f64,
+    ) -> AttitudeTarget {
+        let cfg = ManualConfig::from_params(params);
+        let land_speed = params.f(Param::MpcLandSpeed);
+        let t = if vertical_velocity_valid(view) {
+            let input = attitude_input(view);
+            self.stick_state
+                .level_climb_target(-land_speed, &cfg, &input, dt_s)
+        } else {
+            let thrust_n = if view.on_ground {
+                cfg.thr_min * THRUST_FULL_SCALE_HOVERS * view.hover_thrust_n
+            } else {
+                view.hover_thrust_n
+                    * (1.0 - DESCEND_BLIND_ACC_MPS2 / crate::autopilot::manual::GRAVITY_MPS2)
+            };
+            self.stick_state
+                .level_thrust_target(thrust_n, -land_speed, dt_s)
+        };
+        self.attitude_climb_sp_mps = Some(self.stick_state.climb_setpoint_mps());
+        t
     }
 
     /// The landing descent (Land, Return, a mission's land item): MPC_Z_VEL_MAX_DN high up,

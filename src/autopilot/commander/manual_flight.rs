@@ -171,13 +171,7 @@ impl Autopilot {
             StickMode::Stabilized | StickMode::Manual => AttitudeMode::Stabilized,
             StickMode::Acro => AttitudeMode::Acro,
         };
-        let input = AttitudeInput {
-            height_m: view.pos_m.z,
-            climb_mps: view.vel_mps.z,
-            yaw_rad: view.yaw_rad,
-            hover_thrust_n: view.hover_thrust_n,
-            on_ground: view.on_ground,
-        };
+        let input = attitude_input(view);
         let t = self.stick_state.target(kind, &s, &cfg, &input, dt_s);
         self.attitude_climb_sp_mps = Some(self.stick_state.climb_setpoint_mps());
         t
@@ -231,5 +225,16 @@ impl Autopilot {
             self.offboard_yaw_sp_rad = None;
         }
         self.attitude_level = attitude_now;
+    }
+}
+
+/// What the attitude law's vertical loop reads of the vehicle.
+pub(super) fn attitude_input(view: &VehicleView) -> AttitudeInput {
+    AttitudeInput {
+        height_m: view.pos_m.z,
+        climb_mps: view.vel_mps.z,
+        yaw_rad: view.yaw_rad,
+        hover_thrust_n: view.hover_thrust_n,
+        on_ground: view.on_ground,
     }
 }

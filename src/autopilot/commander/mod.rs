@@ -30,6 +30,8 @@ use crate::frames::{self, Geodetic};
 use crate::plan::MissionItem;
 
 mod commands;
+#[cfg(test)]
+mod descend_tests;
 mod flight;
 mod follow_flight;
 mod manual_flight;
@@ -40,6 +42,8 @@ mod return_flight;
 mod safety;
 #[cfg(test)]
 mod safety_tests;
+#[cfg(test)]
+mod test_support;
 #[cfg(test)]
 mod tests;
 
@@ -157,6 +161,8 @@ pub struct Autopilot {
     attitude_level: bool,
     /// The climb rate an attitude-level drive asks for (the land detector's descent intent).
     attitude_climb_sp_mps: Option<f64>,
+    /// The last airborne step flew the navigation failsafe's Descend on attitude.
+    descend_on_attitude: bool,
     /// DO_SET_ACTUATOR's actuator set (commands and mission items).
     actuators: super::actuators::ActuatorSet,
 }
@@ -194,6 +200,7 @@ impl Autopilot {
             offboard_yaw_sp_rad: None,
             attitude_level: false,
             attitude_climb_sp_mps: None,
+            descend_on_attitude: false,
             actuators: super::actuators::ActuatorSet::default(),
         }
     }
@@ -519,11 +526,23 @@ impl Autopilot {
     /// Run the land detector; on a landing the rotors idle (and COM_DISARM_LAND starts). True
     /// when the vehicle landed this step.
     fn detect_landing(&mut self, view: &VehicleView) -> bool {
+        // A velocity the estimator does not vouch for is no movement: PX4's land detector
+        // counts a horizontal movement "not known" as none (a dead-reckoned velocity running
+        // away on the ground kept the vehicle armed). Vertically PX4 instead waits for 8 s of
+        // minimum thrust; here Descend without a vertical velocity cuts the thrust in ground
+        // contact (`flight.rs`, `descend_target`) and the trigger time ends it.
+        let flags = view.nav.flags;
+        let known = |valid: bool, v: f64| if !view.nav.known || valid { v } else { 0.0 };
+        let vel_mps = Vector3::new(
+            known(flags.velocity_horiz, view.vel_mps.x),
+            known(flags.velocity_horiz, view.vel_mps.y),
+            known(flags.velocity_vert, view.vel_mps.z),
+        );
         let input = LandInput {
             time_us: view.time_us,
             height_m: view.pos_m.z,
             on_ground: view.on_ground,
-            vel_mps: view.vel_mps,
+            vel_mps,
             thrust_n: view.thrust_n,
             hover_thrust_n: view.hover_thrust_n,
             setpoint_vel_z_mps: self

@@ -41,12 +41,7 @@ impl Script {
         for _ in 0..(seconds / DT).round() as usize {
             self.view.time_us += (DT * 1e6) as u64;
             match self.ap.step(&self.view, &self.params, DT) {
-                DriveRequest::Open(u) => {
-                    if u[0] > self.view.hover_thrust_n {
-                        self.view.pos_m.z = 0.1;
-                        self.view.on_ground = false;
-                    }
-                }
+                DriveRequest::Open(u) => super::test_support::lift_past_hover(&mut self.view, &u),
                 DriveRequest::Closed(r) => {
                     self.view.pos_m = Vector3::new(r.pos_m.x, r.pos_m.y, r.pos_m.z.max(0.0));
                     self.view.vel_mps = r.vel_mps;

@@ -50,22 +50,8 @@ impl Script {
         for _ in 0..(seconds / DT).round() as usize {
             self.view.time_us += (DT * 1e6) as u64;
             match self.ap.step(&self.view, &self.params, DT) {
-                DriveRequest::Open(u) => {
-                    // Lifts at once past hover thrust.
-                    if u[0] > self.view.hover_thrust_n {
-                        self.view.pos_m.z = 0.1;
-                        self.view.on_ground = false;
-                    }
-                }
-                DriveRequest::Closed(r) => {
-                    self.view.pos_m = Vector3::new(r.pos_m.x, r.pos_m.y, r.pos_m.z.max(0.0));
-                    self.view.vel_mps = if r.pos_m.z <= 0.0 {
-                        Vector3::zeros()
-                    } else {
-                        r.vel_mps
-                    };
-                    self.view.on_ground = r.pos_m.z <= 0.0;
-                }
+                DriveRequest::Open(u) => super::test_support::lift_past_hover(&mut self.view, &u),
+                DriveRequest::Closed(r) => super::test_support::track(&mut self.view, &r),
                 // No stick or attitude mode in these scripts.
                 DriveRequest::Idle | DriveRequest::Attitude(_) => {}
             }

@@ -69,13 +69,7 @@ impl Script {
                 }
             }
             if let DriveRequest::Closed(r) = last {
-                self.view.pos_m = Vector3::new(r.pos_m.x, r.pos_m.y, r.pos_m.z.max(0.0));
-                self.view.vel_mps = if r.pos_m.z <= 0.0 {
-                    Vector3::zeros()
-                } else {
-                    r.vel_mps
-                };
-                self.view.on_ground = r.pos_m.z <= 0.0;
+                super::test_support::track(&mut self.view, &r);
             }
         }
         last
