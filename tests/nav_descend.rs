@@ -172,9 +172,10 @@ fn gps_off_in_a_hover_on_the_estimate_descends_level_and_disarms_close_by() {
         assert!(disarm_ms < 40_000, "{o:?}");
         // The bound: a vehicle held level on its estimate drifts at g times the tilt error the
         // estimate has once nothing aids it (the accelerometer of a thrust-aligned airframe
-        // cannot show it; 0.011-0.057 m/s^2 averaged from the failure to the disarm here), over
-        // the 6 s of dead reckoning and the 17 s descent at MPC_LAND_SPEED: 2.7 to 14.8 m
-        // measured on these seeds.
+        // cannot show it, so the estimator holds the tilt on the gyroscope; 0.014-0.038 m/s^2
+        // averaged from the failure to the disarm here), over the 6 s of dead reckoning and
+        // the 17 s descent at MPC_LAND_SPEED: 3.5 to 9.8 m measured on these seeds (2.7 to
+        // 14.8 m when the accelerometer kept pulling the unaided tilt towards level).
         assert!(o.drift_max_m < DRIFT_BOUND_M, "{o:?}");
         worst = worst.max(o.drift_max_m);
     }
@@ -182,10 +183,10 @@ fn gps_off_in_a_hover_on_the_estimate_descends_level_and_disarms_close_by() {
 }
 
 /// The largest true horizontal drift from the fallback to the disarm in the mission (m).
-const MISSION_DRIFT_BOUND_M: f64 = 105.0;
+const MISSION_DRIFT_BOUND_M: f64 = 35.0;
 
 /// The largest true horizontal drift from the failure to the disarm (m); see the test.
-const DRIFT_BOUND_M: f64 = 25.0;
+const DRIFT_BOUND_M: f64 = 15.0;
 
 #[test]
 fn gps_off_in_a_mission_on_the_estimate_descends_level_coasting_and_disarms() {
@@ -202,12 +203,12 @@ fn gps_off_in_a_mission_on_the_estimate_descends_level_coasting_and_disarms() {
             o.descent_s,
         );
         assert!(o.disarm_ms.is_some(), "landed and disarmed: {o:?}");
-        // Level on the estimate with no horizontal control: the failure comes in the braking
-        // at the 40 m corner (18 deg of pitch); unaided, the estimate's tilt settles on "level"
-        // (the accelerometer of a thrust-aligned airframe without drag cannot tell) while the
-        // true attitude keeps up to 8 deg of it: up to 1.4 m/s^2 of true acceleration, 90-94 m
-        // from the fallback to the touchdown on these seeds. Descend flown on the dead-reckoned
-        // position went 109-117 m (it chased the estimate's runaway velocity).
+        // Level on the estimate with no horizontal control, coasting at the speed the dead
+        // reckoning left (about 1 m/s at the fallback): 9.4-23.5 m from the fallback to the
+        // touchdown on these seeds. Before the estimator held the unaided tilt on the
+        // gyroscope, the accelerometer pulled the estimate "level" while the vehicle kept up to
+        // 8 deg of the corner's braking pitch (a thrust-aligned airframe's accelerometer
+        // cannot tell): 90-94 m; Descend flown on the dead-reckoned position went 109-117 m.
         assert!(o.descent_drift_m < MISSION_DRIFT_BOUND_M, "{o:?}");
     }
 }

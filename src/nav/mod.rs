@@ -449,9 +449,16 @@ impl Estimator {
             } else {
                 None
             };
+            // The accelerometer tells the tilt only against a known acceleration. Once the GPS
+            // that gave it is gone, a thrust-aligned airframe's specific force points along its
+            // own body axis whatever its tilt, and "no acceleration" would pull the estimate
+            // level while the vehicle is not: the tilt is held on the gyroscope (its bias learnt
+            // while aided) until the GPS is back. Before the first fix the vehicle is at rest
+            // and the accelerometer alone aligns it.
+            let tilt_hold = self.last_gps_vel.is_none() && self.last_xy_aid_us.is_some();
             att.step(
                 s.imu.gyro_frd_radps,
-                Some((accel, self.accel_lp)),
+                (!tilt_hold).then_some((accel, self.accel_lp)),
                 mag_err,
                 g,
                 dt,

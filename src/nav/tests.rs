@@ -4,12 +4,15 @@ use crate::sensors::{SensorConfig, Sensors, Truth};
 
 const DT_US: u64 = 1000;
 
-/// A flight: position and velocity (NED), level, yaw `yaw(t)` turning at `yaw_rate`.
+/// A flight: position and velocity (NED), yaw `yaw(t)` turning at `yaw_rate`; level, or pitched
+/// by `pitch_rad` and accelerating north as a thrust-aligned airframe at that pitch does
+/// (`g tan(-pitch)`, height kept; used without a turn).
 struct Flight {
     pos0: Vector3<f64>,
     vel: Vector3<f64>,
     yaw0: f64,
     yaw_rate: f64,
+    pitch_rad: f64,
 }
 
 impl Flight {
@@ -19,16 +22,23 @@ impl Flight {
             vel: Vector3::zeros(),
             yaw0: yaw,
             yaw_rate: 0.0,
+            pitch_rad: 0.0,
         }
+    }
+
+    /// The acceleration (NED) the pitch gives.
+    fn acc(&self) -> Vector3<f64> {
+        Vector3::new(-9.81 * self.pitch_rad.tan(), 0.0, 0.0)
     }
 
     fn truth(&self, time_us: u64) -> Truth {
         let t = time_us as f64 * 1e-6;
+        let a = self.acc();
         Truth {
             time_us,
-            pos_ned_m: self.pos0 + self.vel * t,
-            vel_ned_mps: self.vel,
-            euler_ned_rad: Vector3::new(0.0, 0.0, self.yaw0 + self.yaw_rate * t),
+            pos_ned_m: self.pos0 + self.vel * t + 0.5 * a * t * t,
+            vel_ned_mps: self.vel + a * t,
+            euler_ned_rad: Vector3::new(0.0, self.pitch_rad, self.yaw0 + self.yaw_rate * t),
             rates_frd_radps: Vector3::new(0.0, 0.0, self.yaw_rate),
             home: Geodetic::default(),
         }
@@ -129,6 +139,7 @@ fn a_moving_turning_vehicle_is_tracked() {
         vel: Vector3::new(3.0, -1.0, -0.5),
         yaw0: 0.0,
         yaw_rate: 0.3,
+        pitch_rad: 0.0,
     };
     let mut rig = Rig::new(flight, baro());
     rig.run(30.0, |_, _| {});
@@ -175,6 +186,34 @@ fn gps_off_dead_reckons_then_loses_the_position_and_falls_back_to_baro_height() 
     let e = rig.est();
     assert!(e.flags.pos_horiz && e.flags.global);
     assert_eq!(e.height_source, HeightSource::Gnss);
+}
+
+/// A vehicle pitched 10 deg nose down, accelerating north at g tan 10 deg, loses its GPS: the
+/// accelerometer (thrust-aligned, it reads the body axis whatever the tilt) can no longer be
+/// checked against a known acceleration, and the tilt is held on the gyroscope: after 10 s
+/// unaided the pitch estimate is still within 0.5 deg of the truth (the accelerometer pulling it
+/// towards level against an assumed zero acceleration took it 11 deg off in that time).
+/// With the GPS back, the tilt is corrected again.
+#[test]
+fn an_accelerating_vehicle_keeps_its_tilt_estimate_without_gps() {
+    let flight = Flight {
+        pitch_rad: (-10.0f64).to_radians(),
+        ..Flight::hover(-10.0, 0.0)
+    };
+    let mut rig = Rig::new(flight, gnss());
+    rig.run(5.0, |_, _| {});
+    let pitch_err_deg =
+        |e: &NavEstimate, t: &Truth| (e.euler_ned_rad.y - t.euler_ned_rad.y).abs().to_degrees();
+    let aided = pitch_err_deg(&rig.est(), &rig.truth());
+    assert!(aided < 0.5, "aided pitch error {aided} deg");
+    rig.fail(SensorUnit::Gps, FailureType::Off);
+    let mut worst = 0.0f64;
+    rig.run(10.0, |e, t| worst = worst.max(pitch_err_deg(e, t)));
+    assert!(worst < 0.5, "unaided pitch error up to {worst} deg");
+    rig.fail(SensorUnit::Gps, FailureType::Ok);
+    rig.run(5.0, |_, _| {});
+    let again = pitch_err_deg(&rig.est(), &rig.truth());
+    assert!(again < 0.5, "aided again: pitch error {again} deg");
 }
 
 #[test]
