@@ -212,3 +212,52 @@ fn gps_off_in_a_mission_on_the_estimate_descends_level_coasting_and_disarms() {
         assert!(o.descent_drift_m < MISSION_DRIFT_BOUND_M, "{o:?}");
     }
 }
+
+/// A Land the user chose loses its position the same way: PX4's Land needs a local position, so
+/// at EKF2_NOAID_TOUT + COM_POS_FS_DELAY it goes on as Descend (on attitude, level) and the
+/// vehicle lands and disarms; before, the user's Land kept descending on the dead-reckoned
+/// position with no failsafe at all.
+#[test]
+fn gps_off_in_a_user_land_goes_on_as_descend_and_disarms() {
+    let mut v = on_the_estimate(1, 1);
+    // Land from 20 m, so the descent outlasts the 6 s until the position is given up.
+    assert!(v.set_param(Param::MisTakeoffAlt, 20.0).is_ok());
+    for cmd in VehicleCommand::ARM_AND_TAKE_OFF {
+        assert!(v.command(cmd).reason.is_none());
+    }
+    for _ in 0..30_000 {
+        v.tick();
+    }
+    assert!(
+        v.sim().state().pos_m.z > 19.0,
+        "at 20 m: {:?}",
+        v.sim().state().pos_m
+    );
+    let r = v.command(VehicleCommand::SetFlightMode(FlightMode::Land));
+    assert!(r.reason.is_none(), "{r:?}");
+    let _ = v.take_events();
+    let r = v.command(VehicleCommand::InjectFailure {
+        unit: 4,
+        failure_type: 1,
+        instance: 0,
+    });
+    assert!(r.reason.is_none(), "GPS OFF accepted: {:?}", r.reason);
+    let mut descend_at = None;
+    for k in 0..BOUND_TICKS {
+        v.tick();
+        for e in v.take_events().iter() {
+            if let AutopilotEvent::Text { text, .. } = e
+                && text.contains("switching to Descend")
+            {
+                descend_at.get_or_insert(k);
+            }
+        }
+        if !v.autopilot().armed() {
+            break;
+        }
+    }
+    let at = descend_at.expect("Descend after the position was given up");
+    assert!((5_000..8_000).contains(&at), "Descend at {at} ms");
+    assert!(!v.autopilot().armed(), "landed and disarmed");
+    assert_eq!(v.autopilot().mode(), FlightMode::Land, "shown as AUTO.LAND");
+}

@@ -13,9 +13,9 @@
 //!   its accuracy `eph` is worse than `COM_POS_FS_EPH` (with PX4's 2.5x hysteresis on recovery).
 //!   After the condition has held `COM_POS_FS_DELAY` seconds, the mode falls back to Land, which
 //!   needs only the relaxed position (flag on, any accuracy), else to Descend (no position at all,
-//!   shown as AUTO.LAND as PX4 does). A Land entered so also falls back to Descend when the relaxed
-//!   position goes. Without a height (the height flag off), every mode but Descend falls back to
-//!   Descend.
+//!   shown as AUTO.LAND as PX4 does). Land itself, entered so or chosen by the user, falls back
+//!   to Descend when the relaxed position goes. Without a height (the height flag off), every
+//!   mode but Descend falls back to Descend.
 //! - When the position is good again, a fallback that the user has not overridden returns to the
 //!   mode it replaced (PX4's mode fallback clears with its condition).
 //! - Texts: CRITICAL "Failsafe activated: ..." for each fallback; WARNING for the GPS, the
@@ -215,7 +215,9 @@ pub fn evaluate(
                 };
                 s.active = Some((f, input.mode));
                 enter(&mut d, f);
-            } else if held && !height_ok && input.mode == FlightMode::Land {
+            } else if held && !(relaxed_ok && height_ok) && input.mode == FlightMode::Land {
+                // Land itself needs the relaxed position and a height (PX4's mode
+                // requirements): a Land the user chose descends without them.
                 s.active = Some((Fallback::Descend, FlightMode::Land));
                 enter(&mut d, Fallback::Descend);
             }
@@ -399,20 +401,39 @@ mod tests {
     }
 
     #[test]
-    fn land_itself_only_needs_a_height() {
+    fn land_itself_needs_the_relaxed_position_and_a_height() {
         let mut r = Run::new(FlightMode::Land);
-        let mut lost = good();
-        lost.flags.pos_horiz = false;
+        let mut poor = good();
+        poor.eph_m = 20.0;
         for k in 0..50 {
-            r.at(f64::from(k) * 0.1, lost);
+            r.at(f64::from(k) * 0.1, poor);
         }
         assert!(
-            r.modes.is_empty(),
-            "Land runs on the relaxed position or less"
+            r.modes.is_empty() && r.s.active().is_none(),
+            "Land runs on the relaxed position: any accuracy"
         );
-        // The height goes too; the invalid condition has held since 0 s: Descend at once.
-        lost.flags.pos_vert = false;
+        // The position goes (held invalid since 0 s): Descend at once, shown as Land.
+        let mut lost = poor;
+        lost.flags.pos_horiz = false;
         let d = r.at(5.0, lost);
+        assert_eq!(d.fallback, Some(Fallback::Descend));
+        assert_eq!(r.s.active(), Some(Fallback::Descend));
+        assert!(
+            r.texts
+                .contains(&"Failsafe activated: Autopilot disengaged, switching to Descend")
+        );
+        // Back: the Descend ends and the user's Land goes on (no mode change on the wire).
+        let d = r.at(6.0, good());
+        assert_eq!(d.mode, None);
+        assert_eq!(r.s.active(), None);
+        assert_eq!(r.mode, FlightMode::Land);
+        // A user Land without a height: Descend too, after COM_POS_FS_DELAY.
+        let mut r = Run::new(FlightMode::Land);
+        let mut no_height = good();
+        no_height.flags.pos_vert = false;
+        r.at(0.0, no_height);
+        assert_eq!(r.s.active(), None, "not before COM_POS_FS_DELAY");
+        let d = r.at(1.0, no_height);
         assert_eq!(d.fallback, Some(Fallback::Descend));
     }
 
