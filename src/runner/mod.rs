@@ -4,6 +4,7 @@
 pub mod batch;
 pub mod config;
 pub mod fleet;
+pub mod follow_line;
 pub mod live;
 pub mod logs;
 pub mod mission_batch;

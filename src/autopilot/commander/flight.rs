@@ -98,11 +98,16 @@ impl Autopilot {
             ),
         };
         let position_mode = matches!(self.mode.state(), ModeState::Position);
+        // Follow-me as agile as Position mode: PX4's follow task hands its setpoints to the
+        // position controller unsmoothed, so the vehicle keeps up with a target reported once a
+        // second; under the auto modes' MPC_ACC_HOR and MPC_JERK_AUTO it lagged its setpoint by
+        // up to 10 m in PX4's straight-line follow test (`examples/follow_straight.rs`: 2 m).
+        let agile = position_mode || matches!(self.mode.state(), ModeState::FollowTarget);
         ReferenceLimits {
             vel_xy_mps: vel_xy,
             vel_up_mps: vel_up,
             vel_down_mps: self.descent_override_mps.unwrap_or(dn_max).min(dn_max),
-            acc_xy_mps2: if position_mode {
+            acc_xy_mps2: if agile {
                 params.f(Param::MpcAccHorMax)
             } else {
                 params.f(Param::MpcAccHor)
@@ -112,7 +117,7 @@ impl Autopilot {
             // Position mode: MPC_JERK_MAX, doubled because the generator's jerk bound is for a full
             // acceleration reversal and a stick released is a step of half that
             // (`commander/manual_flight.rs`).
-            jerk_mps3: if position_mode {
+            jerk_mps3: if agile {
                 2.0 * params.f(Param::MpcJerkMax)
             } else {
                 params.f(Param::MpcJerkAuto)
