@@ -97,8 +97,8 @@ fn gps_off_in_a_mission(seed: i32, hgt_ref: i32) -> Outcome {
     gps_off(v)
 }
 
-/// GPS OFF now; fly to the disarm (or the bound) and measure.
-fn gps_off(mut v: Vehicle) -> Outcome {
+/// MAV_CMD_INJECT_FAILURE GPS (4) OFF (1), the events so far dropped.
+fn inject_gps_off(v: &mut Vehicle) {
     let _ = v.take_events();
     let r = v.command(VehicleCommand::InjectFailure {
         unit: 4,
@@ -106,6 +106,11 @@ fn gps_off(mut v: Vehicle) -> Outcome {
         instance: 0,
     });
     assert!(r.reason.is_none(), "GPS OFF accepted: {:?}", r.reason);
+}
+
+/// GPS OFF now; fly to the disarm (or the bound) and measure.
+fn gps_off(mut v: Vehicle) -> Outcome {
+    inject_gps_off(&mut v);
     let start = v.sim().state().pos_m.xy();
     let mut fallback = None;
     let mut drift_max = 0.0f64;
@@ -235,13 +240,7 @@ fn gps_off_in_a_user_land_goes_on_as_descend_and_disarms() {
     );
     let r = v.command(VehicleCommand::SetFlightMode(FlightMode::Land));
     assert!(r.reason.is_none(), "{r:?}");
-    let _ = v.take_events();
-    let r = v.command(VehicleCommand::InjectFailure {
-        unit: 4,
-        failure_type: 1,
-        instance: 0,
-    });
-    assert!(r.reason.is_none(), "GPS OFF accepted: {:?}", r.reason);
+    inject_gps_off(&mut v);
     let mut descend_at = None;
     for k in 0..BOUND_TICKS {
         v.tick();

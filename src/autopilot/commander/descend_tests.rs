@@ -5,14 +5,13 @@
 //! reference perfectly and, on an attitude target, moves vertically under the commanded thrust
 //! (level: no horizontal motion); time is passed in.
 
+use super::test_support::HOVER_THRUST_N as HOVER_N;
 use super::*;
-use crate::autopilot::command::{CommandResult, VehicleCommand};
 use crate::autopilot::manual::{GRAVITY_MPS2, THRUST_FULL_SCALE_HOVERS};
 use crate::autopilot::nav_failsafe::{Fallback, NavView};
 use crate::nav::HeightSource;
 
 const DT: f64 = 0.002;
-const HOVER_N: f64 = 10.0;
 
 struct Script {
     ap: Autopilot,
@@ -29,20 +28,12 @@ impl Script {
             ap: Autopilot::new(Geodetic::default()),
             params: ParamTable::new(),
             view: VehicleView {
-                hover_thrust_n: HOVER_N,
-                on_ground: true,
                 nav: NavView::all_valid(),
-                ..Default::default()
+                ..super::test_support::grounded_view()
             },
             last: DriveRequest::Idle,
         };
-        s.params.set(Param::MisTakeoffAlt, alt_m).ok();
-        for c in VehicleCommand::ARM_AND_TAKE_OFF {
-            assert_eq!(
-                s.ap.handle(c, &s.view, &s.params).result,
-                CommandResult::Accepted
-            );
-        }
+        super::test_support::command_takeoff(&mut s.ap, &s.view, &mut s.params, alt_m);
         s.run(20.0);
         assert_eq!(s.ap.mode(), FlightMode::Hold);
         assert!((s.view.pos_m.z - alt_m).abs() < 0.1, "{:?}", s.view.pos_m);

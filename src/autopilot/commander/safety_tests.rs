@@ -24,11 +24,7 @@ impl Script {
         Script {
             ap: Autopilot::new(Geodetic::default()),
             params: ParamTable::new(),
-            view: VehicleView {
-                hover_thrust_n: 10.0,
-                on_ground: true,
-                ..Default::default()
-            },
+            view: super::test_support::grounded_view(),
             track: Vec::new(),
         }
     }
@@ -38,12 +34,7 @@ impl Script {
     }
 
     fn texts(&mut self) -> Vec<&'static str> {
-        std::iter::from_fn(|| self.ap.pop_event())
-            .filter_map(|e| match e {
-                AutopilotEvent::Text { text, .. } => Some(text),
-                _ => None,
-            })
-            .collect()
+        super::test_support::drain_texts(&mut self.ap)
     }
 
     fn run(&mut self, seconds: f64) {
@@ -77,15 +68,7 @@ impl Script {
     }
 
     fn take_off(&mut self, alt_m: f64) {
-        self.params.set(Param::MisTakeoffAlt, alt_m).ok();
-        self.cmd(VehicleCommand::ArmDisarm {
-            arm: true,
-            force: false,
-        });
-        self.cmd(VehicleCommand::Takeoff {
-            alt_m: None,
-            yaw_ned_rad: None,
-        });
+        super::test_support::command_takeoff(&mut self.ap, &self.view, &mut self.params, alt_m);
         self.run(20.0);
         assert!(
             (self.view.pos_m.z - alt_m).abs() < 0.1,

@@ -26,11 +26,7 @@ impl Script {
         Script {
             ap: Autopilot::new(Geodetic::default()),
             params: ParamTable::new(),
-            view: VehicleView {
-                hover_thrust_n: 10.0,
-                on_ground: true,
-                ..Default::default()
-            },
+            view: super::test_support::grounded_view(),
         }
     }
 
@@ -45,13 +41,7 @@ impl Script {
 
     /// Drain the autopilot's events, keeping the texts.
     fn texts(&mut self) -> Vec<&'static str> {
-        self.events()
-            .into_iter()
-            .filter_map(|e| match e {
-                AutopilotEvent::Text { text, .. } => Some(text),
-                _ => None,
-            })
-            .collect()
+        super::test_support::drain_texts(&mut self.ap)
     }
 
     fn run(&mut self, seconds: f64) -> DriveRequest {
