@@ -100,8 +100,8 @@ impl Autopilot {
         let position_mode = matches!(self.mode.state(), ModeState::Position);
         // Follow-me as agile as Position mode: PX4's follow task hands its setpoints to the
         // position controller unsmoothed, so the vehicle keeps up with a target reported once a
-        // second; under the auto modes' MPC_ACC_HOR and MPC_JERK_AUTO it lagged its setpoint by
-        // up to 10 m in PX4's straight-line follow test (`examples/follow_straight.rs`: 2 m).
+        // second; under the auto modes' MPC_ACC_HOR and MPC_JERK_AUTO it lagged its setpoint in
+        // PX4's straight-line follow test by a median 10.9 m, now 3.2 m (`runner::follow_line`).
         let agile = position_mode || matches!(self.mode.state(), ModeState::FollowTarget);
         ReferenceLimits {
             vel_xy_mps: vel_xy,
