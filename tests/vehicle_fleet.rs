@@ -329,8 +329,11 @@ fn one_shared_gcs_port_routes_by_target_system() {
 }
 
 /// `run --vehicles 10 --stats` with vehicle 0's GCS port flooded (10 000 datagrams/s of valid
-/// frames): the other vehicles' p99 tick lateness stays under 2 ms, and vehicle 0's receive
-/// budget is seen to run out (a burst of 300 datagrams is read at most RX_BUDGET per tick).
+/// frames): every vehicle runs every tick and drops none, vehicle 0's receive budget is seen to
+/// run out (a burst of 300 datagrams is read at most RX_BUDGET per tick) and no other vehicle's
+/// does: the flood stays on its own link. How late the others' ticks are under the flood is a
+/// speed figure, measured by `tools/bench_fleet.py` and not asserted here: on a shared 2-core
+/// machine another process can make any vehicle late (p99 12 ms once, with a build running).
 #[test]
 fn a_flood_on_one_vehicle_does_not_delay_the_others() {
     const V: u16 = 10;
@@ -428,7 +431,8 @@ fn a_flood_on_one_vehicle_does_not_delay_the_others() {
         assert_eq!(num_after(line, "us over"), 6000, "every tick ran: {line}");
         assert!(line.contains(", 0 ticks dropped"), "{line}");
         if i > 0 {
-            assert!(num_after(line, "p99") < 2000, "{line}");
+            assert_eq!(num_after(line, "ran out on"), 0, "no flood here: {line}");
+            assert!(line.contains("/ 0 API ticks"), "no flood here: {line}");
         }
     }
     assert!(
