@@ -46,6 +46,14 @@ impl NavSource {
         }
     }
 
+    /// Its `SIM_NAV_SRC` value (0 truth, 1 estimated), as the parameter table takes it.
+    pub fn to_param(self) -> f64 {
+        match self {
+            NavSource::Truth => 0.0,
+            NavSource::Estimated => 1.0,
+        }
+    }
+
     /// From the command line / scenario name (`truth`, `estimated`).
     pub fn from_name(name: &str) -> Option<Self> {
         match name {

@@ -119,10 +119,7 @@ fn expected_offset(angle_deg: f64) -> Vector3<f64> {
 pub fn measure(spec: &FollowLineSpec) -> Result<FollowLineResult, FollowLineError> {
     let mut v = Vehicle::new(None, &VehicleConfig::default())
         .map_err(|e| FollowLineError::Setup(e.to_string()))?;
-    let nav = match spec.nav {
-        NavSource::Truth => 0.0,
-        NavSource::Estimated => 1.0,
-    };
+    let nav = spec.nav.to_param();
     for (p, x) in [
         (Param::SimNavSrc, nav),
         (Param::SimSensSeed, (spec.seed % 1_000_000) as f64),

@@ -507,10 +507,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         if let Some(nav) = args.nav.as_deref() {
             let src = crate::nav::NavSource::from_name(nav)
                 .ok_or_else(|| anyhow::anyhow!("--nav must be truth or estimated, got {nav}"))?;
-            let v = match src {
-                crate::nav::NavSource::Truth => 0.0,
-                crate::nav::NavSource::Estimated => 1.0,
-            };
+            let v = src.to_param();
             vehicle
                 .set_param(Param::SimNavSrc, v)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;

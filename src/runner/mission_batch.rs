@@ -127,10 +127,7 @@ pub fn run_with(
     // `[nav]`: what the flight code flies on (the live vehicle's default is the estimate; a
     // headless run flies on the truth unless its scenario says `estimated`), with the height
     // reference (both range-checked by the scenario's validation).
-    let nav_src = match s.nav.source {
-        crate::nav::NavSource::Truth => 0.0,
-        crate::nav::NavSource::Estimated => 1.0,
-    };
+    let nav_src = s.nav.source.to_param();
     let _ = v.set_param(crate::autopilot::Param::SimNavSrc, nav_src);
     let _ = v.set_param(
         crate::autopilot::Param::Ekf2HgtRef,

@@ -102,10 +102,7 @@ const TAKEOFF_BOUND_S: f64 = 60.0;
 pub fn measure(spec: &HoverSpec) -> Result<HoverDeviation, HoverError> {
     let mut v = Vehicle::new(None, &VehicleConfig::default())
         .map_err(|e| HoverError::Setup(e.to_string()))?;
-    let nav_src = match spec.nav {
-        NavSource::Truth => 0.0,
-        NavSource::Estimated => 1.0,
-    };
+    let nav_src = spec.nav.to_param();
     for (p, x) in [
         (Param::SimSensSeed, f64::from(spec.sensor_seed)),
         (Param::SimNavSrc, nav_src),
